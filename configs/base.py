@@ -1,0 +1,88 @@
+"""Every field of a run, named once. Experiments import `get_config` and override a few.
+
+Member s of a run (one of `num_seeds`, a leading array axis) is seeded with
+`seed + s`, so a run with `num_seeds=1, seed=k` repeats member k of a larger run.
+"""
+
+from __future__ import annotations
+
+import ml_collections
+
+
+def get_config() -> ml_collections.ConfigDict:
+    c = ml_collections.ConfigDict()
+    c.agent = "dqn"  # one of sfagents.train.AGENTS
+    c.seed = 0  # seed of member 0; member s uses seed + s
+    c.num_seeds = 10  # independent runs, a vmapped axis sharded across devices
+    c.num_devices = 0  # local devices to shard seeds over; 0 = all that divide num_seeds
+
+    c.env = ml_collections.ConfigDict()
+    c.env.episode_length = 50  # steps per training episode (SPEC section 1)
+    c.env.num_objects = 10  # objects on the grid
+    c.env.num_types = 2  # object types = feature dimension D
+    c.env.respawn = False  # False: reference protocol; True: the paper's text
+    c.env.task = "linear"  # "linear" (r = phi . w) or "more_abundant"
+    c.env.w = (1.0, -1.0)  # the linear task's w (w3 of the paper)
+
+    c.network = ml_collections.ConfigDict()
+    c.network.hidden = (64, 128)  # ReLU torso widths
+
+    c.actor = ml_collections.ConfigDict()
+    c.actor.num_envs = 10  # E, lock-step environments per seed
+    c.actor.epsilon = 0.1  # epsilon-greedy exploration while training
+
+    c.learner = ml_collections.ConfigDict()
+    c.learner.unroll_length = 1  # T, env steps per update: E * T transitions per Adam step
+    c.learner.learning_rate = 3e-4  # Adam step size
+    c.learner.adam_b1 = 0.9
+    c.learner.adam_b2 = 0.999
+    c.learner.adam_eps = 1e-8
+    c.learner.discount = 0.9  # gamma of the TD targets
+    c.learner.replay_capacity = 0  # 0: no replay (reference); else buffer size per seed
+    c.learner.replay_batch_size = 32  # items sampled per update when replay is on
+    c.learner.replay_min_size = 1000  # items stored before the first update with replay
+    c.learner.target_period = 0  # 0: no target network (reference); else copy period
+
+    c.train = ml_collections.ConfigDict()
+    c.train.num_episodes = 20_000  # training episodes per seed (over all its envs)
+    c.train.eval_every_episodes = 200  # training episodes between evaluation points
+    c.train.eval_episodes = 10  # greedy evaluation episodes per point and seed
+    c.train.eval_episode_length = 50  # steps of an evaluation episode (SPEC section 3)
+
+    c.checkpoint = ml_collections.ConfigDict()
+    c.checkpoint.every_evals = 10  # evaluation points between checkpoints
+    c.checkpoint.keep = 3  # checkpoints kept on disk
+    return c
+
+
+def parse_arg(arg: str | None) -> tuple[bool, dict[str, str]]:
+    """Splits a `get_config` argument like "quick,policies=12" into (quick, {key: value})."""
+    quick, pairs = False, {}
+    for token in filter(None, (arg or "").split(",")):
+        if token == "quick":
+            quick = True
+        elif "=" in token:
+            key, value = token.split("=", 1)
+            pairs[key.strip()] = value.strip()
+        else:
+            raise ValueError(f"config argument {token!r} is invalid: allowed 'quick' or key=value")
+    return quick, pairs
+
+
+def make(arg: str | None, name: str, allowed: tuple[str, ...] = ()):
+    """The base config, the parsed argument's `quick` flag and its key=value pairs.
+
+    Quick runs (`:quick`) train 2 seeds for 400 episodes with 4 evaluation
+    points, each a checkpoint: enough to see the machinery, in seconds.
+    """
+    quick, pairs = parse_arg(arg)
+    unknown = sorted(set(pairs) - set(allowed))
+    if unknown:
+        raise ValueError(f"{name} argument {unknown[0]!r} is unknown: allowed {list(allowed)}")
+    c = get_config()
+    if quick:
+        c.num_seeds = 2
+        c.train.num_episodes = 400
+        c.train.eval_every_episodes = 100
+        c.checkpoint.every_evals = 1
+    return c, pairs

@@ -1,0 +1,147 @@
+"""One training run from a config file.
+
+  python -m launch.main --config=configs/dqn_w3.py[:quick] --workdir=DIR [--config.a.b=value ...]
+
+Running the same command on an existing DIR resumes from its latest
+checkpoint; on a finished DIR it prints the results and exits 0. A config that
+differs from DIR/config.json is refused (naming the fields) unless --restart
+is given, which starts over. Bad input (an unknown field, a wrong type, an
+out-of-range value) exits with status 2 and one line, and writes nothing.
+
+JAX gets as many CPU devices as this machine has cores (so seeds shard over
+them) unless XLA_FLAGS already sets a device count or --cpu_devices says
+otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+
+def _set_cpu_devices(argv: list[str]) -> None:
+    """Must run before JAX is imported: it reads XLA_FLAGS once."""
+    count = str(os.cpu_count() or 1)
+    for arg in argv:
+        if arg.startswith("--cpu_devices="):
+            count = arg.split("=", 1)[1]
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
+
+
+_set_cpu_devices(sys.argv)
+
+from absl import app, flags, logging  # noqa: E402
+from ml_collections import config_flags  # noqa: E402
+
+_CONFIG = config_flags.DEFINE_config_file("config", None, "Experiment config file[:arg].")
+_WORKDIR = flags.DEFINE_string("workdir", None, "Run directory (created; resumed if it exists).")
+_RESTART = flags.DEFINE_bool("restart", False, "Discard DIR's previous run and start over.")
+flags.DEFINE_integer("cpu_devices", None, "CPU devices for JAX (default: one per core).")
+_PROGRESS = flags.DEFINE_bool("progress", True, "Show a progress bar.")
+
+
+def fail(message: str) -> None:
+    """One line on stderr, exit status 2."""
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def parse_flags(argv: list[str]) -> list[str]:
+    """absl parsing, with every flag or config error reduced to one line and exit 2."""
+    try:
+        rest = flags.FLAGS(argv)
+        _CONFIG.value.to_dict()  # loads the file and applies --config.* overrides
+    except SystemExit:
+        raise
+    except (KeyError, AttributeError) as error:  # an override of a field that does not exist
+        fail(_unknown_field(argv, error))
+    except Exception as error:  # noqa: BLE001 - flags, config files and overrides all land here
+        fail(_one_line(error))
+    return rest
+
+
+def _unknown_field(argv: list[str], error: BaseException) -> str:
+    name = str(error).strip("'\"").split('"')[0].split("'")[0]
+    for arg in argv:
+        if arg.startswith("--config.") and name in arg.split("=", 1)[0]:
+            field = arg.split("=", 1)[0][2:]
+            return f"{field} is not a field of the config (from {arg}); fields: configs/base.py"
+    return _one_line(error)
+
+
+def _one_line(error: BaseException) -> str:
+    """The innermost cause's message on one line (config file errors wrap the real one)."""
+    while error.__cause__ is not None:
+        error = error.__cause__
+    lines = [line.strip() for line in str(error).strip().splitlines() if line.strip()]
+    if any(line.startswith("Traceback") for line in lines):  # an error raised in the file
+        head = lines[0].split(": Error whilst", 1)[0]
+        return f"{head}: {lines[-1]}"
+    return " ".join(lines[:3]) if lines else type(error).__name__
+
+
+def config_diff(old: dict, new: dict, prefix: str = "") -> list[str]:
+    """Dotted names of the fields whose values differ between two config dicts."""
+    names = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            names += config_diff(a, b, f"{prefix}{key}.")
+        elif a != b:
+            names.append(f"{prefix}{key} ({a!r} -> {b!r})")
+    return names
+
+
+def resolved(config) -> dict:
+    """The config as plain JSON data (tuples become lists)."""
+    return json.loads(json.dumps(config.to_dict()))
+
+
+def main(argv):
+    del argv
+    logging.set_verbosity(logging.WARNING)
+    from sfagents import config as config_lib
+    from sfagents import metrics, train
+
+    config = _CONFIG.value
+    workdir = _WORKDIR.value
+    if not workdir:
+        fail("--workdir is required: the run directory to create or resume")
+    try:
+        settings = config_lib.validate(config, tuple(train.AGENTS))
+    except config_lib.ConfigError as error:
+        fail(str(error))
+    data = resolved(config)
+    config_path = os.path.join(workdir, "config.json")
+    if os.path.exists(config_path) and not _RESTART.value:
+        with open(config_path) as f:
+            old = json.load(f)
+        diff = config_diff(old, data)
+        if diff:
+            fail(
+                f"{workdir} holds a run with a different config: {', '.join(diff)}; "
+                "pass --restart to discard it and start over"
+            )
+        results_path = os.path.join(workdir, "results.json")
+        if os.path.exists(results_path):
+            with open(results_path) as f:
+                print(f.read().strip())
+            return 0
+    if _RESTART.value:
+        train.clear(workdir)
+    os.makedirs(workdir, exist_ok=True)
+    metrics.write_json(config_path, data)
+    try:
+        results = train.run(settings, workdir, progress=_PROGRESS.value)
+    except train.Stop as stop:
+        print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
+        return 128 + stop.signum
+    print(json.dumps(results, indent=2, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    app.run(main, flags_parser=parse_flags)

@@ -1,0 +1,117 @@
+"""The actor half of training: an agent's policy over E lock-step environments.
+
+The episode clock is an explicit, unbatched argument (`env_steps`, steps taken
+by each environment so far): every environment of a run shares it, so the
+auto-reset stays a real branch even when seeds are vmapped.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from sfagents.envs import wrappers
+from sfagents.envs.scavenger import EnvParams
+from sfagents.types import Agent, Params, PyTree, Transition
+
+
+class ActorState(NamedTuple):
+    """Attributes (per seed):
+      env: `wrappers.VecState` of E environments.
+      extra: the agent's per-env actor state (`Agent.init_extra`).
+    """
+
+    env: wrappers.VecState
+    extra: PyTree
+
+
+class RolloutStats(NamedTuple):
+    """Attributes: episodes: int32 [], episodes completed; return_sum: float32 [], their returns."""
+
+    episodes: jax.Array
+    return_sum: jax.Array
+
+
+def init(agent: Agent, env_params: EnvParams, num_envs: int, key: jax.Array) -> ActorState:
+    key_env, key_extra = jax.random.split(key)
+    return ActorState(
+        env=wrappers.reset(key_env, env_params, (num_envs,)),
+        extra=agent.init_extra(key_extra, num_envs),
+    )
+
+
+def rollout(
+    agent: Agent,
+    env_params: EnvParams,
+    params: Params,
+    state: ActorState,
+    key: jax.Array,
+    env_steps: jax.Array,
+    num_steps: int,
+    epsilon: float,
+) -> tuple[ActorState, Transition, RolloutStats]:
+    """`num_steps` steps of every environment under the agent's exploring policy.
+
+    Args:
+      env_steps: int []; steps each environment had taken before this call
+        (unbatched; episodes end when it reaches a multiple of the length).
+
+    Returns:
+      The new state, the transitions [T, E] and statistics of the episodes
+      that ended.
+    """
+    length = env_params.episode_length
+
+    def one_step(carry, inputs):
+        state, stats = carry
+        key, t = inputs
+        key_act, key_env, key_episode = jax.random.split(key, 3)
+        action, record = agent.act(params, state.extra, state.env.obs, key_act, epsilon)
+        episode_end = (t + 1) % length == 0
+        env, out = wrappers.step(key_env, state.env, action, env_params, episode_end)
+        extra = jax.lax.cond(
+            episode_end,
+            lambda e: agent.begin_episode(key_episode, e),
+            lambda e: e,
+            state.extra,
+        )
+        transition = Transition(
+            obs_tm1=state.env.obs,
+            action_tm1=action,
+            reward_t=out.reward,
+            phi_t=out.phi,
+            obs_t=out.obs_tp1,
+            extra=record,
+        )
+        done = out.done.astype(jnp.float32)
+        stats = RolloutStats(
+            episodes=stats.episodes + jnp.sum(out.done, dtype=jnp.int32),
+            return_sum=stats.return_sum + jnp.sum(done * out.episode_return),
+        )
+        return (ActorState(env=env, extra=extra), stats), transition
+
+    zero = RolloutStats(episodes=jnp.zeros((), jnp.int32), return_sum=jnp.zeros((), jnp.float32))
+    steps = env_steps + jnp.arange(num_steps)
+    (state, stats), transitions = jax.lax.scan(
+        one_step, (state, zero), (jax.random.split(key, num_steps), steps)
+    )
+    return state, transitions, stats
+
+
+def evaluate(
+    agent: Agent, env_params: EnvParams, params: Params, key: jax.Array, num_episodes: int
+) -> jax.Array:
+    """Greedy episodes on fresh environments, all in parallel; returns their returns [num_episodes].
+
+    The score of SPEC section 3: the undiscounted sum of rewards over one
+    episode of `env_params.episode_length` steps, acting greedily.
+    """
+    key_init, key_run = jax.random.split(key)
+    state = init(agent, env_params, num_episodes, key_init)
+    _, transitions, _ = rollout(
+        agent, env_params, params, state, key_run, jnp.zeros((), jnp.int32),
+        env_params.episode_length, 0.0,
+    )
+    return jnp.sum(transitions.reward_t, axis=0)

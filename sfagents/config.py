@@ -1,0 +1,190 @@
+"""Validates a run's ConfigDict into frozen, typed settings, with one-line errors.
+
+Every check names the field as it is written on the command line
+(`config.actor.epsilon`), the value, and what is allowed. Errors are
+`ConfigError` (a `ValueError`); the launcher prints them and exits with 2
+before anything is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import ml_collections
+
+from sfagents.envs.scavenger import EnvParams
+from sfagents.learner import LearnerConfig
+
+
+class ConfigError(ValueError):
+    """A config value outside what is allowed."""
+
+
+def _check(field: str, value: Any, ok: bool, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"config.{field}={value!r} is invalid: allowed {allowed}")
+
+
+def _int(c, field, low: int = 0) -> int:
+    value = _get(c, field)
+    is_int = isinstance(value, int) and not isinstance(value, bool)
+    _check(field, value, is_int and value >= low, f"an int >= {low}")
+    return value
+
+
+def _float(c, field, low=None, high=None, low_open=False) -> float:
+    value = _get(c, field)
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    _check(field, value, number and math.isfinite(value), "a finite number")
+    if low is not None:
+        ok = value > low if low_open else value >= low
+        bound = f"{'>' if low_open else '>='} {low}" + (f" and <= {high}" if high is not None else "")
+        _check(field, value, ok, f"a number {bound}")
+    if high is not None:
+        _check(field, value, value <= high, f"a number <= {high}")
+    return float(value)
+
+
+def _get(c, field):
+    node = c
+    for part in field.split("."):
+        node = node[part]
+    return node
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """A validated run. Derived counts are per seed; E envs x T steps per update."""
+
+    agent: str
+    seed: int
+    num_seeds: int
+    num_devices: int
+    env: EnvParams
+    eval_env: EnvParams
+    hidden: tuple[int, ...]
+    num_envs: int
+    epsilon: float
+    unroll_length: int
+    discount: float
+    learner: LearnerConfig
+    num_episodes: int
+    eval_every_episodes: int
+    eval_episodes: int
+    checkpoint_every_evals: int
+    checkpoint_keep: int
+
+    @property
+    def updates_per_eval(self) -> int:
+        """Learner steps between evaluation points."""
+        ticks = self.eval_every_episodes * self.env.episode_length // self.num_envs
+        return ticks // self.unroll_length
+
+    @property
+    def num_evals(self) -> int:
+        return self.num_episodes // self.eval_every_episodes
+
+    @property
+    def transitions_per_eval(self) -> int:
+        return self.eval_every_episodes * self.env.episode_length
+
+    @property
+    def total_transitions(self) -> int:
+        """Per seed."""
+        return self.num_episodes * self.env.episode_length
+
+
+def _env_params(c, section: str, episode_length: int) -> EnvParams:
+    env = c.env
+    w = env.w
+    _check("env.w", w, isinstance(w, tuple | list), "a tuple of numbers, e.g. (1.0, -1.0)")
+    try:
+        return EnvParams(
+            episode_length=episode_length,
+            num_objects=env.num_objects,
+            num_types=env.num_types,
+            respawn=env.respawn,
+            task=env.task,
+            w=tuple(w),
+        )
+    except ValueError as error:  # EnvParams names the field; re-anchor it on the config
+        message = str(error).replace("EnvParams.", f"config.{section}.", 1)
+        raise ConfigError(message) from None
+
+
+def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
+    """Checks every field of `c` and returns the frozen `Settings`."""
+    _check("agent", c.agent, c.agent in agents, f"one of {list(agents)}")
+    seed = _int(c, "seed", 0)
+    num_seeds = _int(c, "num_seeds", 1)
+    num_devices = _int(c, "num_devices", 0)
+    episode_length = _int(c, "env.episode_length", 1)
+    env = _env_params(c, "env", episode_length)
+    eval_length = _int(c, "train.eval_episode_length", 1)
+    eval_env = _env_params(c, "env", eval_length)
+    hidden = tuple(c.network.hidden)
+    _check(
+        "network.hidden",
+        c.network.hidden,
+        len(hidden) > 0 and all(isinstance(h, int) and h > 0 for h in hidden),
+        "a non-empty tuple of positive ints",
+    )
+    num_envs = _int(c, "actor.num_envs", 1)
+    epsilon = _float(c, "actor.epsilon", 0.0, 1.0)
+    unroll = _int(c, "learner.unroll_length", 1)
+    learner = LearnerConfig(
+        learning_rate=_float(c, "learner.learning_rate", 0.0, low_open=True),
+        adam_b1=_float(c, "learner.adam_b1", 0.0, 1.0),
+        adam_b2=_float(c, "learner.adam_b2", 0.0, 1.0),
+        adam_eps=_float(c, "learner.adam_eps", 0.0, low_open=True),
+        replay_capacity=_int(c, "learner.replay_capacity", 0),
+        replay_batch_size=_int(c, "learner.replay_batch_size", 1),
+        replay_min_size=_int(c, "learner.replay_min_size", 1),
+        target_period=_int(c, "learner.target_period", 0),
+    )
+    batch = num_envs * unroll
+    if learner.replay_capacity:
+        _check(
+            "learner.replay_capacity",
+            learner.replay_capacity,
+            learner.replay_capacity % batch == 0,
+            f"0 or a multiple of actor.num_envs * learner.unroll_length = {batch}",
+        )
+    discount = _float(c, "learner.discount", 0.0, 1.0)
+    num_episodes = _int(c, "train.num_episodes", 1)
+    every = _int(c, "train.eval_every_episodes", 1)
+    _check(
+        "train.eval_every_episodes",
+        every,
+        num_episodes % every == 0,
+        f"a divisor of train.num_episodes={num_episodes}",
+    )
+    ticks = every * episode_length
+    _check(
+        "train.eval_every_episodes",
+        every,
+        ticks % batch == 0,
+        f"a value whose transitions ({every} x {episode_length}) are a multiple of "
+        f"actor.num_envs * learner.unroll_length = {batch}",
+    )
+    return Settings(
+        agent=c.agent,
+        seed=seed,
+        num_seeds=num_seeds,
+        num_devices=num_devices,
+        env=env,
+        eval_env=eval_env,
+        hidden=hidden,
+        num_envs=num_envs,
+        epsilon=epsilon,
+        unroll_length=unroll,
+        discount=discount,
+        learner=learner,
+        num_episodes=num_episodes,
+        eval_every_episodes=every,
+        eval_episodes=_int(c, "train.eval_episodes", 1),
+        checkpoint_every_evals=_int(c, "checkpoint.every_evals", 1),
+        checkpoint_keep=_int(c, "checkpoint.keep", 1),
+    )

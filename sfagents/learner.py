@@ -1,0 +1,107 @@
+"""The learner half of training: one optax step on an agent's loss.
+
+Reference protocol (SPEC section 2): each transition is used once, in the
+update that follows it, with no target network. Options: a replay buffer
+(`replay_capacity > 0`: the fresh batch is stored and `replay_batch_size`
+items are sampled, once `replay_min_size` are stored) and a target network
+copied every `target_period` updates (`target_period > 0`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from sfagents import replay
+from sfagents.types import Agent, Params, PyTree, Transition
+
+
+class LearnerState(NamedTuple):
+    """Attributes (per seed; training adds a leading [S]):
+      params: the agent's parameters.
+      target_params: a copy for bootstrapping when a target network is on, else `()`.
+      opt_state: optax state.
+      replay: `ReplayState` when the buffer is on, else `()`.
+      num_updates: int32 []; optimiser steps taken.
+    """
+
+    params: Params
+    target_params: PyTree
+    opt_state: PyTree
+    replay: PyTree
+    num_updates: jax.Array
+
+
+class LearnerConfig(NamedTuple):
+    learning_rate: float = 3e-4
+    adam_b1: float = 0.9
+    adam_b2: float = 0.999
+    adam_eps: float = 1e-8
+    replay_capacity: int = 0
+    replay_batch_size: int = 32
+    replay_min_size: int = 1000
+    target_period: int = 0
+
+
+def optimizer(cfg: LearnerConfig) -> optax.GradientTransformation:
+    return optax.adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2, eps=cfg.adam_eps)
+
+
+def init(agent: Agent, cfg: LearnerConfig, key: jax.Array, example: Transition) -> LearnerState:
+    """Fresh parameters and optimiser state; `example` is one unbatched transition."""
+    params = agent.init_params(key)
+    return LearnerState(
+        params=params,
+        target_params=params if cfg.target_period > 0 else (),
+        opt_state=optimizer(cfg).init(params),
+        replay=replay.init(example, cfg.replay_capacity) if cfg.replay_capacity > 0 else (),
+        num_updates=jnp.zeros((), jnp.int32),
+    )
+
+
+def update(
+    agent: Agent, cfg: LearnerConfig, state: LearnerState, batch: Transition, key: jax.Array
+) -> tuple[LearnerState, dict]:
+    """One learner step on a fresh batch of transitions [B].
+
+    Returns the new state and metrics (`loss` and the agent's own), computed
+    on the batch that was trained on.
+    """
+    opt = optimizer(cfg)
+    buffer = state.replay
+    if cfg.replay_capacity > 0:
+        buffer = replay.add(buffer, batch)
+        batch = replay.sample(buffer, key, cfg.replay_batch_size)
+    target = state.target_params if cfg.target_period > 0 else state.params
+    target = jax.lax.stop_gradient(target)
+    (loss, metrics), grads = jax.value_and_grad(agent.loss, has_aux=True)(
+        state.params, target, batch
+    )
+    updates, opt_state = opt.update(grads, state.opt_state, state.params)
+    params = optax.apply_updates(state.params, updates)
+    if cfg.replay_capacity > 0:  # no step until the buffer holds enough
+        ready = buffer.size >= cfg.replay_min_size
+        params, opt_state = jax.tree.map(
+            lambda new, old: jnp.where(ready, new, old),
+            (params, opt_state),
+            (state.params, state.opt_state),
+        )
+        loss = jnp.where(ready, loss, 0.0)
+        num_updates = state.num_updates + ready.astype(jnp.int32)
+    else:
+        num_updates = state.num_updates + 1
+    target_params = state.target_params
+    if cfg.target_period > 0:
+        copy = (num_updates % cfg.target_period) == 0
+        target_params = jax.tree.map(lambda p, t: jnp.where(copy, p, t), params, target_params)
+    new_state = LearnerState(
+        params=params,
+        target_params=target_params,
+        opt_state=opt_state,
+        replay=buffer,
+        num_updates=num_updates,
+    )
+    return new_state, {"loss": loss, **metrics}

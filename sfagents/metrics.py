@@ -1,0 +1,64 @@
+"""Host-side results: statistics over seeds, JSONL metric rows, atomic JSON files."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+
+import numpy as np
+
+def mean_sem(values: Sequence[float]) -> dict:
+    """Mean and standard error of the mean over seeds (sem 0 for one seed)."""
+    x = np.asarray(values, np.float64)
+    sem = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else 0.0
+    return {"mean": float(x.mean()), "sem": sem, "n_seeds": int(x.size)}
+
+
+def write_json(path: str, obj) -> None:
+    """Writes JSON atomically (a temporary file in the same folder, then a rename)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".json.tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, indent=2, sort_keys=True)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def read_rows(path: str) -> list[dict]:
+    """The complete rows of a JSONL file (a torn last line from a crash is dropped)."""
+    if not os.path.exists(path):
+        return []
+    rows = []
+    with open(path) as f:
+        for line in f:
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+    return rows
+
+
+def write_rows(path: str, rows: Sequence[dict]) -> None:
+    """Replaces a JSONL file atomically with `rows`."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(suffix=".jsonl.tmp", dir=folder)
+    with os.fdopen(fd, "w") as f:
+        for row in rows:
+            f.write(json.dumps(row, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def append_row(path: str, row: dict) -> None:
+    with open(path, "a") as f:
+        f.write(json.dumps(row, sort_keys=True) + "\n")
+        f.flush()
+        os.fsync(f.fileno())

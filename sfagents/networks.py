@@ -1,0 +1,38 @@
+"""Flax modules of SPEC section 2: flatten(484) -> Dense 64 -> ReLU -> Dense 128 -> ReLU -> Dense.
+
+Weights are truncated normal (at two standard deviations) with stddev
+1/sqrt(fan_in); biases are zero.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+def fan_in_truncated_normal(key: jax.Array, shape, dtype=jnp.float32) -> jax.Array:
+    """Truncated normal in [-2, 2] standard deviations, scaled by 1/sqrt(fan_in = shape[0])."""
+    stddev = 1.0 / jnp.sqrt(jnp.asarray(shape[0], dtype))
+    return jax.random.truncated_normal(key, -2.0, 2.0, shape, dtype) * stddev
+
+
+class MLP(nn.Module):
+    """Flattens the last three axes (an image [11, 11, C]) and applies the torso and a linear head.
+
+    Attributes:
+      hidden: widths of the ReLU layers, (64, 128) in the reference.
+      num_outputs: width of the linear output.
+    """
+
+    hidden: Sequence[int] = (64, 128)
+    num_outputs: int = 4
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        x = obs.reshape(*obs.shape[:-3], -1)
+        for width in self.hidden:
+            x = nn.relu(nn.Dense(width, kernel_init=fan_in_truncated_normal)(x))
+        return nn.Dense(self.num_outputs, kernel_init=fan_in_truncated_normal)(x)

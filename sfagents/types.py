@@ -1,0 +1,58 @@
+"""Shared NamedTuples: transitions and the agent interface.
+
+Axis letters in shapes: B batch, T time, E envs, S seeds, P policies,
+A actions, D features, C observation channels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+
+Params = Any
+PyTree = Any
+
+
+class Transition(NamedTuple):
+    """One environment step, (s_{t-1}, a_{t-1}, r_t, phi_t, s_t); batches add leading axes.
+
+    Attributes:
+      obs_tm1: float32 [11, 11, C]; the observation acted on.
+      action_tm1: int32 []; the primitive action taken.
+      reward_t: float32 []; the task's reward.
+      phi_t: float32 [D]; the features (cumulants) of the step.
+      obs_t: float32 [11, 11, C]; the next observation (the episode's own last
+        one on a time limit: agents bootstrap through truncation).
+      extra: agent-specific data recorded when acting (e.g. the SF agent's
+        policy index p); `()` when there is none.
+    """
+
+    obs_tm1: jax.Array
+    action_tm1: jax.Array
+    reward_t: jax.Array
+    phi_t: jax.Array
+    obs_t: jax.Array
+    extra: PyTree = ()
+
+
+class Agent(NamedTuple):
+    """An agent as a NamedTuple of pure functions: the extension point of training.
+
+    Attributes:
+      init_params: key -> params.
+      init_extra: (key, num_envs) -> actor-side state per env (e.g. the SF
+        agent's policy index), `()` when there is none.
+      begin_episode: (key, extra) -> extra; called when new episodes start.
+      act: (params, extra, obs [E, 11, 11, C], key, epsilon) -> (action [E],
+        record): the primitive actions, and what goes in `Transition.extra`.
+      loss: (params, target_params, batch: Transition [B]) -> (loss [],
+        metrics dict of scalars). Minimised by the learner with optax.
+    """
+
+    init_params: Callable[..., Params]
+    init_extra: Callable[..., PyTree]
+    begin_episode: Callable[..., PyTree]
+    act: Callable[..., tuple[jax.Array, PyTree]]
+    loss: Callable[..., tuple[jax.Array, dict]]
