@@ -1,7 +1,7 @@
 """Paper Fig. 5A's Q-learning: 20,000 episodes of 50 steps (10^6 transitions) on w3 = [1, -1].
 
-  python -m launch.main --config=configs/dqn_w3.py --workdir=runs/dqn_w3
-  python -m launch.main --config=configs/dqn_w3.py:quick --workdir=runs/dqn_w3_quick
+python -m launch.main --config=configs/dqn_w3.py --workdir=runs/dqn_w3
+python -m launch.main --config=configs/dqn_w3.py:quick --workdir=runs/dqn_w3_quick
 """
 
 from configs import base

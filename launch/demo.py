@@ -1,6 +1,6 @@
 """One random-policy Scavenger episode, saved as a PNG filmstrip; prints its return.
 
-  python -m launch.demo [--out=runs/demo/episode.png] [--seed=0]
+python -m launch.demo [--out=runs/demo/episode.png] [--seed=0]
 """
 
 from __future__ import annotations
@@ -42,8 +42,10 @@ def main(argv):
         for i in range(params.episode_length + 1)
     ]
     filmstrip.save_png(_OUT.value, filmstrip.filmstrip(frames))
-    print(f"random policy on w={params.w}: return {float(rewards.sum()):+.1f} "
-          f"({int((rewards != 0).sum())} pickups); filmstrip: {_OUT.value}")
+    print(
+        f"random policy on w={params.w}: return {float(rewards.sum()):+.1f} "
+        f"({int((rewards != 0).sum())} pickups); filmstrip: {_OUT.value}"
+    )
 
 
 if __name__ == "__main__":

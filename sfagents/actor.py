@@ -19,8 +19,8 @@ from sfagents.types import Agent, Params, PyTree, Transition
 
 class ActorState(NamedTuple):
     """Attributes (per seed):
-      env: `wrappers.VecState` of E environments.
-      extra: the agent's per-env actor state (`Agent.init_extra`).
+    env: `wrappers.VecState` of E environments.
+    extra: the agent's per-env actor state (`Agent.init_extra`).
     """
 
     env: wrappers.VecState
@@ -111,7 +111,13 @@ def evaluate(
     key_init, key_run = jax.random.split(key)
     state = init(agent, env_params, num_episodes, key_init)
     _, transitions, _ = rollout(
-        agent, env_params, params, state, key_run, jnp.zeros((), jnp.int32),
-        env_params.episode_length, 0.0,
+        agent,
+        env_params,
+        params,
+        state,
+        key_run,
+        jnp.zeros((), jnp.int32),
+        env_params.episode_length,
+        0.0,
     )
     return jnp.sum(transitions.reward_t, axis=0)

@@ -40,7 +40,9 @@ def _float(c, field, low=None, high=None, low_open=False) -> float:
     _check(field, value, number and math.isfinite(value), "a finite number")
     if low is not None:
         ok = value > low if low_open else value >= low
-        bound = f"{'>' if low_open else '>='} {low}" + (f" and <= {high}" if high is not None else "")
+        bound = f"{'>' if low_open else '>='} {low}" + (
+            f" and <= {high}" if high is not None else ""
+        )
         _check(field, value, ok, f"a number {bound}")
     if high is not None:
         _check(field, value, value <= high, f"a number <= {high}")

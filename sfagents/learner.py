@@ -21,11 +21,11 @@ from sfagents.types import Agent, Params, PyTree, Transition
 
 class LearnerState(NamedTuple):
     """Attributes (per seed; training adds a leading [S]):
-      params: the agent's parameters.
-      target_params: a copy for bootstrapping when a target network is on, else `()`.
-      opt_state: optax state.
-      replay: `ReplayState` when the buffer is on, else `()`.
-      num_updates: int32 []; optimiser steps taken.
+    params: the agent's parameters.
+    target_params: a copy for bootstrapping when a target network is on, else `()`.
+    opt_state: optax state.
+    replay: `ReplayState` when the buffer is on, else `()`.
+    num_updates: int32 []; optimiser steps taken.
     """
 
     params: Params

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+
 def mean_sem(values: Sequence[float]) -> dict:
     """Mean and standard error of the mean over seeds (sem 0 for one seed)."""
     x = np.asarray(values, np.float64)

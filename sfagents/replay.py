@@ -25,7 +25,9 @@ class ReplayState(NamedTuple):
 
 def init(example: PyTree, capacity: int) -> ReplayState:
     """An empty buffer of `capacity` items shaped like `example` (one item, no batch axis)."""
-    data = jax.tree.map(lambda x: jnp.zeros((capacity, *jnp.shape(x)), jnp.asarray(x).dtype), example)
+    data = jax.tree.map(
+        lambda x: jnp.zeros((capacity, *jnp.shape(x)), jnp.asarray(x).dtype), example
+    )
     return ReplayState(data=data, position=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32))
 
 
@@ -34,7 +36,9 @@ def add(state: ReplayState, batch: PyTree) -> ReplayState:
     num = jax.tree.leaves(batch)[0].shape[0]
     capacity = jax.tree.leaves(state.data)[0].shape[0]
     data = jax.tree.map(
-        lambda buf, x: jax.lax.dynamic_update_slice_in_dim(buf, x.astype(buf.dtype), state.position, 0),
+        lambda buf, x: jax.lax.dynamic_update_slice_in_dim(
+            buf, x.astype(buf.dtype), state.position, 0
+        ),
         state.data,
         batch,
     )

@@ -26,7 +26,7 @@ import tqdm
 from sfagents import actor, checkpointing, learner, metrics, parallel
 from sfagents.agents import dqn
 from sfagents.config import Settings
-from sfagents.types import Agent, PyTree, Transition
+from sfagents.types import Agent, PyTree
 
 EMA_DECAY = 0.995  # SPEC section 3: the reference's smoothing of evaluation returns
 
@@ -54,9 +54,9 @@ class SeedState(NamedTuple):
 
 class TrainState(NamedTuple):
     """Attributes:
-      seeds: `SeedState` with leading [S], sharded over the seeds axis.
-      env_steps: int32 []; steps taken by each environment (the shared clock).
-      num_evals: int32 []; evaluation points (chunks) done.
+    seeds: `SeedState` with leading [S], sharded over the seeds axis.
+    env_steps: int32 []; steps taken by each environment (the shared clock).
+    num_evals: int32 []; evaluation points (chunks) done.
     """
 
     seeds: SeedState
@@ -87,8 +87,14 @@ class Trainer:
         actor_state = actor.init(agent, s.env, s.num_envs, key_actor)
         example = jax.eval_shape(
             lambda: actor.rollout(
-                agent, s.env, agent.init_params(key_learner), actor_state, key_run,
-                jnp.zeros((), jnp.int32), 1, s.epsilon,
+                agent,
+                s.env,
+                agent.init_params(key_learner),
+                actor_state,
+                key_run,
+                jnp.zeros((), jnp.int32),
+                1,
+                s.epsilon,
             )[1]
         )
         example = jax.tree.map(lambda x: jnp.zeros(x.shape[2:], x.dtype), example)
@@ -158,8 +164,7 @@ class Trainer:
 
     def chunk(self, state: TrainState) -> tuple[TrainState, dict]:
         """One evaluation interval of training for every seed; donates `state`."""
-        with self.mesh:
-            return self._chunk(state)
+        return self._chunk(state)
 
 
 # -- the run -------------------------------------------------------------------------------

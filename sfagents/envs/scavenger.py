@@ -78,7 +78,9 @@ class EnvParams:
             _fail("num_types", self.num_types, "must be a positive int")
         free = len(FREE_CELLS) - 1  # one cell is the agent's
         if not 0 <= self.num_objects <= free:
-            _fail("num_objects", self.num_objects, f"allowed 0..{free} (free cells minus the agent)")
+            _fail(
+                "num_objects", self.num_objects, f"allowed 0..{free} (free cells minus the agent)"
+            )
         if self.num_types + 2 > 127:
             _fail("num_types", self.num_types, "allowed 1..125")
         if self.task not in TASKS:

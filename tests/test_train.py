@@ -1,0 +1,145 @@
+"""The training framework against equivalences: sharded = unsharded, vmapped seeds = separate
+runs, resumed = uninterrupted, scan = Python loop; and guards (one trace, seeds differ)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from configs import dqn_w3
+from sfagents import actor, checkpointing, config, parallel, train
+from sfagents.agents import dqn
+from sfagents.envs import wrappers
+from sfagents.envs.scavenger import EnvParams
+
+
+def settings(**overrides):
+    c = dqn_w3.get_config("quick")
+    c.num_seeds = 2
+    c.actor.num_envs = 2
+    c.train.num_episodes = 40
+    c.train.eval_every_episodes = 10
+    c.train.eval_episodes = 3
+    for name, value in overrides.items():
+        node = c
+        *path, leaf = name.split(".")
+        for part in path:
+            node = node[part]
+        node[leaf] = value
+    return config.validate(c, tuple(train.AGENTS))
+
+
+def run_chunks(trainer, state, n):
+    rows = []
+    for _ in range(n):
+        state, row = trainer.chunk(state)
+        rows.append(jax.device_get(row))
+    return state, rows
+
+
+def leaves(state):
+    return [
+        np.asarray(jax.random.key_data(x) if checkpointing._is_key(x) else x)
+        for x in jax.tree.leaves(state)
+    ]
+
+
+def test_train_step_is_traced_once_and_learns_something():
+    trainer = train.Trainer(settings())
+    state = trainer.init()
+    state, rows = run_chunks(trainer, state, 4)
+    assert trainer.num_traces == 1
+    assert int(state.num_evals) == 4
+    assert int(state.env_steps) == 4 * 10 * 50 // 2
+    assert all(np.isfinite(r["loss"]).all() and (r["loss"] > 0).all() for r in rows)
+
+
+def test_two_seeds_give_different_results():
+    _, rows = run_chunks(train.Trainer(settings()), train.Trainer(settings()).init(), 1)
+    loss = rows[0]["loss"]
+    assert loss[0] != loss[1]
+
+
+def test_sharded_over_two_devices_equals_one_device():
+    assert len(jax.devices()) >= 2, "conftest gives JAX two CPU devices"
+    s = settings()
+    one = train.Trainer(s, mesh=parallel.seed_mesh(2, 1))
+    two = train.Trainer(s, mesh=parallel.seed_mesh(2, 2))
+    state_one, rows_one = run_chunks(one, one.init(), 2)
+    state_two, rows_two = run_chunks(two, two.init(), 2)
+    assert state_two.seeds.ema.sharding.num_devices == 2
+    for a, b in zip(rows_one, rows_two, strict=True):
+        for k in a:
+            np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-7, err_msg=k)
+    for a, b in zip(leaves(state_one), leaves(state_two), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_vmapped_seeds_equal_separate_runs():
+    both = train.Trainer(settings(num_seeds=2, seed=0))
+    alone = train.Trainer(settings(num_seeds=1, seed=1))
+    _, rows_both = run_chunks(both, both.init(), 2)
+    _, rows_alone = run_chunks(alone, alone.init(), 2)
+    for a, b in zip(rows_both, rows_alone, strict=True):
+        for k in a:
+            np.testing.assert_allclose(a[k][1], b[k][0], rtol=1e-5, atol=1e-6, err_msg=k)
+
+
+def test_resumed_from_a_checkpoint_equals_uninterrupted(tmp_path):
+    s = settings()
+    trainer = train.Trainer(s)
+    _, rows_straight = run_chunks(trainer, trainer.init(), 4)
+
+    first = train.Trainer(s)
+    state, rows_a = run_chunks(first, first.init(), 2)
+    ckpt = checkpointing.Checkpointer(str(tmp_path / "ckpt"), keep=2)
+    ckpt.save(2, state)
+    ckpt.close()
+
+    second = train.Trainer(s)
+    ckpt = checkpointing.Checkpointer(str(tmp_path / "ckpt"), keep=2)
+    step, restored = ckpt.restore_latest(second.init())
+    assert step == 2 and int(restored.num_evals) == 2
+    _, rows_b = run_chunks(second, restored, 2)
+    for a, b in zip(rows_straight, rows_a + rows_b, strict=True):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_ema_update_matches_the_reference_loop():
+    returns = jnp.array([1.0, -2.0, 3.5, 0.0, 4.0])
+    ema = 0.3
+    for r in np.asarray(returns):
+        ema = 0.995 * ema + 0.005 * r
+    np.testing.assert_allclose(train.ema_update(jnp.float32(0.3), returns), ema, rtol=1e-6)
+    # It lags: 39% of a constant level after 100 updates (SPEC section 3).
+    np.testing.assert_allclose(train.ema_update(0.0, jnp.ones(100)), 1 - 0.995**100, rtol=1e-5)
+    assert abs(float(train.ema_update(0.0, jnp.ones(100))) - 0.394) < 0.001
+
+
+@pytest.mark.parametrize("num_envs, num_steps, start", [(3, 7, 0), (2, 12, 45)])
+def test_scanned_rollout_equals_python_loop(num_envs, num_steps, start):
+    params_env = EnvParams(episode_length=50)
+    agent = dqn.make(params_env.obs_shape)
+    params = agent.init_params(jax.random.key(0))
+    state = actor.init(agent, params_env, num_envs, jax.random.key(1))
+    key = jax.random.key(2)
+    clock = jnp.int32(start)
+    scanned_state, scanned, _ = jax.jit(
+        lambda p, s, k, t: actor.rollout(agent, params_env, p, s, k, t, num_steps, 0.3)
+    )(params, state, key, clock)
+
+    act = jax.jit(lambda p, o, k: agent.act(p, (), o, k, 0.3)[0])
+    step = jax.jit(lambda k, s, a, end: wrappers.step(k, s, a, params_env, end))
+    env = state.env
+    for i, k in enumerate(jax.random.split(key, num_steps)):
+        key_act, key_env, _ = jax.random.split(k, 3)
+        action = act(params, env.obs, key_act)
+        obs_tm1 = env.obs
+        env, out = step(key_env, env, action, (start + i + 1) % 50 == 0)
+        np.testing.assert_array_equal(scanned.obs_tm1[i], obs_tm1)
+        np.testing.assert_array_equal(scanned.action_tm1[i], action)
+        np.testing.assert_array_equal(scanned.reward_t[i], out.reward)
+        np.testing.assert_array_equal(scanned.obs_t[i], out.obs_tp1)
+    for a, b in zip(jax.tree.leaves(scanned_state.env), jax.tree.leaves(env), strict=True):
+        np.testing.assert_array_equal(a, b)
