@@ -24,6 +24,10 @@ def get_config() -> ml_collections.ConfigDict:
     c.env.task = "linear"  # "linear" (r = phi . w) or "more_abundant"
     c.env.w = (1.0, -1.0)  # the linear task's w (w3 of the paper)
 
+    c.sf = ml_collections.ConfigDict()
+    c.sf.policies = ((1.0, 0.0), (0.0, 1.0))  # agent "sf": the policy set, one w_p per row
+    # agent "sf" evaluates GPI over its policies on env.w (Fig. 5A's zero-shot line)
+
     c.network = ml_collections.ConfigDict()
     c.network.hidden = (64, 128)  # ReLU torso widths
 

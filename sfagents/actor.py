@@ -7,6 +7,7 @@ auto-reset stays a real branch even when seeds are vmapped.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -101,23 +102,28 @@ def rollout(
 
 
 def evaluate(
-    agent: Agent, env_params: EnvParams, params: Params, key: jax.Array, num_episodes: int
+    policy: Callable[[jax.Array], jax.Array],
+    env_params: EnvParams,
+    key: jax.Array,
+    num_episodes: int,
+    w: jax.Array | None = None,
 ) -> jax.Array:
-    """Greedy episodes on fresh environments, all in parallel; returns their returns [num_episodes].
+    """Episodes of a deterministic `policy` (obs [E, 11, 11, C] -> action [E]) on fresh
+    environments, all in parallel; returns their returns [num_episodes].
 
     The score of SPEC section 3: the undiscounted sum of rewards over one
-    episode of `env_params.episode_length` steps, acting greedily.
+    episode of `env_params.episode_length` steps. With `w` [D] the reward is
+    phi . w (a linear task chosen at run time) instead of the environment's.
     """
-    key_init, key_run = jax.random.split(key)
-    state = init(agent, env_params, num_episodes, key_init)
-    _, transitions, _ = rollout(
-        agent,
-        env_params,
-        params,
-        state,
-        key_run,
-        jnp.zeros((), jnp.int32),
-        env_params.episode_length,
-        0.0,
-    )
-    return jnp.sum(transitions.reward_t, axis=0)
+    key_reset, key_run = jax.random.split(key)
+    state = wrappers.reset(key_reset, env_params, (num_episodes,))
+    never = jnp.zeros((), bool)  # one episode: no reset
+
+    def one_step(state, key):
+        state, out = wrappers.step(key, state, policy(state.obs), env_params, never)
+        reward = out.reward if w is None else out.phi @ w
+        return state, reward
+
+    keys = jax.random.split(key_run, env_params.episode_length)
+    _, rewards = jax.lax.scan(one_step, state, keys)
+    return jnp.sum(rewards, axis=0)

@@ -67,6 +67,7 @@ class Settings:
     env: EnvParams
     eval_env: EnvParams
     hidden: tuple[int, ...]
+    policies: tuple[tuple[float, ...], ...]
     num_envs: int
     epsilon: float
     unroll_length: int
@@ -133,6 +134,16 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         len(hidden) > 0 and all(isinstance(h, int) and h > 0 for h in hidden),
         "a non-empty tuple of positive ints",
     )
+    policies = c.sf.policies
+    _check(
+        "sf.policies",
+        policies,
+        isinstance(policies, tuple | list)
+        and len(policies) > 0
+        and all(isinstance(w, tuple | list) and len(w) == env.num_types for w in policies),
+        f"a non-empty tuple of task vectors, each of length env.num_types={env.num_types}",
+    )
+    policies = tuple(tuple(float(x) for x in w) for w in policies)
     num_envs = _int(c, "actor.num_envs", 1)
     epsilon = _float(c, "actor.epsilon", 0.0, 1.0)
     unroll = _int(c, "learner.unroll_length", 1)
@@ -179,6 +190,7 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         env=env,
         eval_env=eval_env,
         hidden=hidden,
+        policies=policies,
         num_envs=num_envs,
         epsilon=epsilon,
         unroll_length=unroll,

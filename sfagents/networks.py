@@ -36,3 +36,28 @@ class MLP(nn.Module):
         for width in self.hidden:
             x = nn.relu(nn.Dense(width, kernel_init=fan_in_truncated_normal)(x))
         return nn.Dense(self.num_outputs, kernel_init=fan_in_truncated_normal)(x)
+
+
+class SFNetwork(nn.Module):
+    """Successor features psi[..., P, A, D] of P policies (SPEC section 2).
+
+    One torso per feature k (the reference's layout), each ending in P x A
+    outputs; the D heads are stacked on the last axis.
+
+    Attributes:
+      num_policies: P. num_actions: A. num_features: D. hidden: torso widths.
+    """
+
+    num_policies: int
+    num_actions: int = 4
+    num_features: int = 2
+    hidden: Sequence[int] = (64, 128)
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        P, A = self.num_policies, self.num_actions
+        heads = [
+            MLP(self.hidden, P * A, name=f"feature_{k}")(obs).reshape(*obs.shape[:-3], P, A)
+            for k in range(self.num_features)
+        ]
+        return jnp.stack(heads, axis=-1)

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 import tqdm
 
-from sfagents import actor, checkpointing, learner, metrics, parallel
-from sfagents.agents import dqn
+from sfagents import actor, checkpointing, learner, library, metrics, parallel
+from sfagents.agents import dqn, sf
 from sfagents.config import Settings
 from sfagents.types import Agent, PyTree
 
@@ -33,6 +33,9 @@ EMA_DECAY = 0.995  # SPEC section 3: the reference's smoothing of evaluation ret
 # Agent name -> constructor from settings. One explicit table; no importlib.
 AGENTS: dict[str, Callable[[Settings], Agent]] = {
     "dqn": lambda s: dqn.make(s.env.obs_shape, hidden=s.hidden, gamma=s.discount),
+    "sf": lambda s: sf.make(
+        s.env.obs_shape, s.policies, s.env.w, hidden=s.hidden, gamma=s.discount
+    ),
 }
 
 
@@ -144,7 +147,8 @@ class Trainer:
         (learner_state, actor_state), (losses, stats) = jax.lax.scan(
             iteration, (seed.learner, seed.actor), (jax.random.split(key_train, U), clock)
         )
-        returns = actor.evaluate(agent, s.eval_env, learner_state.params, key_eval, s.eval_episodes)
+        policy = lambda obs: agent.act_greedy(learner_state.params, obs)  # noqa: E731
+        returns = actor.evaluate(policy, s.eval_env, key_eval, s.eval_episodes)
         ema = ema_update(seed.ema, returns)
         episodes = jnp.sum(stats.episodes)
         row = {
@@ -243,8 +247,28 @@ def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
         "num_seeds": s.num_seeds,
         "wall_s": final["elapsed_s"],
     }
+    export = EXPORTS.get(s.agent)
+    if export is not None:
+        export(s, state, workdir)
     metrics.write_json(os.path.join(workdir, "results.json"), results)
     return results
+
+
+def export_sf_library(s: Settings, state: TrainState, workdir: str) -> None:
+    """Saves a finished SF run's networks as `workdir/library` (SPEC section 4.5)."""
+    member = library.make_member(
+        jax.device_get(state.seeds.learner.params),
+        s.policies,
+        s.hidden,
+        budget={"episodes": s.num_episodes, "episode_length": s.env.episode_length},
+        seeds=list(range(s.seed, s.seed + s.num_seeds)),
+        source=os.path.abspath(workdir),
+    )
+    library.save(os.path.join(workdir, "library"), library.create(member, s.env))
+
+
+# Agent name -> what a finished run leaves behind besides results.json.
+EXPORTS = {"sf": export_sf_library}
 
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)

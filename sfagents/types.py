@@ -47,6 +47,8 @@ class Agent(NamedTuple):
       begin_episode: (key, extra) -> extra; called when new episodes start.
       act: (params, extra, obs [E, 11, 11, C], key, epsilon) -> (action [E],
         record): the primitive actions, and what goes in `Transition.extra`.
+      act_greedy: (params, obs [E, 11, 11, C]) -> action [E]; the evaluation
+        policy (greedy Q for Q-learning, GPI for successor features).
       loss: (params, target_params, batch: Transition [B]) -> (loss [],
         metrics dict of scalars). Minimised by the learner with optax.
     """
@@ -55,4 +57,5 @@ class Agent(NamedTuple):
     init_extra: Callable[..., PyTree]
     begin_episode: Callable[..., PyTree]
     act: Callable[..., tuple[jax.Array, PyTree]]
+    act_greedy: Callable[..., jax.Array]
     loss: Callable[..., tuple[jax.Array, dict]]

@@ -60,5 +60,6 @@ def make(obs_shape, num_actions: int = 4, hidden=(64, 128), gamma: float = 0.9) 
         init_extra=lambda key, num_envs: (),
         begin_episode=lambda key, extra: extra,
         act=act,
+        act_greedy=lambda params, obs: jnp.argmax(net.apply(params, obs), axis=-1),
         loss=loss,
     )

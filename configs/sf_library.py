@@ -1,0 +1,45 @@
+"""Successor features of a policy set (paper Fig. 5A's zero-shot line, Fig. 6A and 6B).
+
+The argument names the set by the indices of its task vectors (SPEC section
+4.3): w1 = [1, 0], w2 = [0, 1], w3 = [1, -1], w4 = [-1, 1], w5 = [1, 1], in the
+order named; e.g. `policies=12` is Pi12 = {pi_[1,0], pi_[0,1]} and
+`policies=42513` the largest growing set of Fig. 6B.
+
+  python -m launch.main --config=configs/sf_library.py:policies=12 --workdir=runs/sf_12
+  python -m launch.main --config=configs/sf_library.py:policies=12,quick --workdir=runs/sf_12q
+
+Budget (SPEC section 2): 40-step episodes, 10,000 per policy and at least
+20,000 per set. The run's `library/` directory is the saved SF library;
+evaluation during training is GPI over the set on env.w = w3.
+"""
+
+from configs import base
+
+TASKS = {
+    "1": (1.0, 0.0),
+    "2": (0.0, 1.0),
+    "3": (1.0, -1.0),
+    "4": (-1.0, 1.0),
+    "5": (1.0, 1.0),
+}
+SETS = ("12", "34", "5", "4", "42", "425", "4251", "42513")
+
+
+def get_config(arg: str | None = None):
+    c, pairs = base.make(arg, "configs/sf_library.py", allowed=("policies",))
+    name = pairs.get("policies", "12")
+    if not name or any(ch not in TASKS for ch in name) or len(set(name)) != len(name):
+        raise ValueError(
+            f"configs/sf_library.py argument policies={name!r} is invalid: allowed digits 1-5 "
+            f"without repeats, e.g. one of {list(SETS)}"
+        )
+    c.agent = "sf"
+    c.sf.policies = tuple(TASKS[ch] for ch in name)
+    c.env.episode_length = 40
+    c.env.w = TASKS["3"]
+    c.train.num_episodes = max(20_000, 10_000 * len(name))
+    c.train.eval_every_episodes = 500
+    if "quick" in (arg or "").split(","):
+        c.train.num_episodes = 500
+        c.train.eval_every_episodes = 125
+    return c

@@ -1,0 +1,67 @@
+"""The successor-feature agent (SPEC section 2): learns psi of a policy set given as a [P, D]
+matrix of task vectors w_p.
+
+At the start of every episode each environment draws a policy index p
+uniformly and keeps it; actions are epsilon-greedy on psi_p(s, .) . w_p. The
+update is for the active p only, with the control target
+a' = argmax_a psi_p(s', a) . w_p and delta = phi + gamma psi_p(s', a') - psi_p(s, a);
+loss = sum over the batch of 1/2 |delta|^2. Greedy evaluation acts by GPI
+(paper Exp. 8) under a task vector `eval_w`.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sfagents import gpi, networks, successor_features
+from sfagents.agents.dqn import epsilon_greedy
+from sfagents.types import Agent, Transition
+
+
+def make(
+    obs_shape,
+    policies,
+    eval_w,
+    num_actions: int = 4,
+    hidden=(64, 128),
+    gamma: float = 0.9,
+) -> Agent:
+    """Builds the SF agent for the policy set `policies` [P, D] (one row per w_p)."""
+    W = jnp.asarray(np.asarray(policies, np.float32))
+    num_policies, num_features = W.shape
+    eval_w = jnp.asarray(eval_w, jnp.float32)
+    net = networks.SFNetwork(num_policies, num_actions, num_features, tuple(hidden))
+
+    def init_params(key):
+        return net.init(key, jnp.zeros(obs_shape, jnp.float32))
+
+    def draw(key, num_envs):
+        return jax.random.randint(key, (num_envs,), 0, num_policies)
+
+    def act(params, p, obs, key, epsilon):
+        q = gpi.own_policy_values(net.apply(params, obs), W, p)
+        return epsilon_greedy(key, q, epsilon), p
+
+    def act_greedy(params, obs):
+        return gpi.gpi_action(net.apply(params, obs), eval_w)
+
+    def loss(params, target_params, batch: Transition):
+        p = batch.extra
+        psi_tm1 = gpi.take_policy(net.apply(params, batch.obs_tm1), p)
+        psi_t = gpi.take_policy(net.apply(target_params, batch.obs_t), p)
+        delta = jax.vmap(successor_features.sf_control_td_error, in_axes=(0, 0, 0, 0, 0, None))(
+            psi_tm1, batch.action_tm1, batch.phi_t, psi_t, W[p], gamma
+        )
+        per_example = jax.vmap(successor_features.sf_loss)(delta)
+        return jnp.sum(per_example), {"psi_mean": jnp.mean(psi_tm1)}
+
+    return Agent(
+        init_params=init_params,
+        init_extra=draw,
+        begin_episode=lambda key, p: draw(key, p.shape[0]),
+        act=act,
+        act_greedy=act_greedy,
+        loss=loss,
+    )

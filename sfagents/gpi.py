@@ -1,0 +1,58 @@
+"""GPE and GPI over successor features (paper Exp. 7 and Exp. 8).
+
+Shapes: psi [..., P, A, D] (policies, actions, features), w [D] or [..., D].
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def gpe(psi: jax.Array, w: jax.Array) -> jax.Array:
+    """Generalized policy evaluation, paper Exp. 7: Q^{pi_p}_w(s, a) = psi^{pi_p}(s, a) . w.
+
+    Args:
+      psi: [..., P, A, D]. w: [D], or [..., D] matching psi's leading axes.
+
+    Returns:
+      q: [..., P, A].
+    """
+    return jnp.einsum("...pad,...d->...pa", psi, w)
+
+
+def gpi_action(psi: jax.Array, w: jax.Array) -> jax.Array:
+    """Generalized policy improvement, paper Exp. 8: argmax_a max_p psi_p(s, a) . w.
+
+    Ties go to the first action (and, within an action, any policy: the max
+    over p is taken first, so only the action's index matters).
+
+    Args:
+      psi: [..., P, A, D]. w: [D] or [..., D].
+
+    Returns:
+      action: int32 [...].
+    """
+    return jnp.argmax(jnp.max(gpe(psi, w), axis=-2), axis=-1).astype(jnp.int32)
+
+
+def gpi_values(psi: jax.Array, w: jax.Array) -> jax.Array:
+    """max_p psi_p(s, a) . w: the GPI action values [..., A]."""
+    return jnp.max(gpe(psi, w), axis=-2)
+
+
+def own_policy_values(psi: jax.Array, W: jax.Array, p: jax.Array) -> jax.Array:
+    """Policy p's values on its own task, psi_p(s, .) . w_p, for acting and SF control targets.
+
+    Args:
+      psi: [..., P, A, D]. W: [P, D], each policy's task vector. p: int [...].
+
+    Returns:
+      q: [..., A].
+    """
+    return jnp.einsum("...ad,...d->...a", take_policy(psi, p), W[p])
+
+
+def take_policy(psi: jax.Array, p: jax.Array) -> jax.Array:
+    """psi_p: [..., A, D] from psi [..., P, A, D] and p int [...]."""
+    return jnp.take_along_axis(psi, p[..., None, None, None], axis=-3)[..., 0, :, :]

@@ -1,0 +1,241 @@
+"""The SF library (SPEC section 4.5): successor features saved once, reloaded, evaluated on new
+tasks with GPE and GPI, and grown with the SFs of newly learned policies.
+
+On disk a library is a directory holding `metadata.json` and one orbax
+checkpoint per member under `members/<i>/`. A member is one trained SF network:
+its parameters (leading axis: the seeds of the run that trained it), the task
+vectors w_p of its policies [P_i, D] and the network's shape. The library's psi
+concatenates its members' along the policy axis, so GPI runs over the union.
+
+Metadata keys: `version`, `num_features`, `feature` (the feature definition,
+e.g. "phi": the environment's true features), `env` (EnvParams fields),
+`num_seeds`, and per member `policies`, `hidden`, `num_actions`, `budget`
+(episodes and episode length), `seeds` and `source` (the run directory).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+
+from sfagents import actor, gpi, networks
+from sfagents.envs.scavenger import EnvParams
+
+VERSION = 1
+
+
+class LibraryError(ValueError):
+    """A library that is missing, corrupt, or used with a task of the wrong dimension."""
+
+
+class Member(NamedTuple):
+    """One SF network: params [S, ...], policies float32 [P, D], and its description."""
+
+    params: Any
+    policies: np.ndarray
+    info: dict
+
+
+class Library(NamedTuple):
+    """Attributes: members: tuple of `Member`; feature: str; env: `EnvParams`; num_seeds: int."""
+
+    members: tuple
+    feature: str
+    env: EnvParams
+    num_seeds: int
+
+    @property
+    def policies(self) -> np.ndarray:
+        """[P, D]: every policy's task vector, in psi's order."""
+        return np.concatenate([m.policies for m in self.members])
+
+    @property
+    def num_features(self) -> int:
+        return int(self.members[0].policies.shape[1])
+
+
+def _net(member: Member) -> networks.SFNetwork:
+    P, D = member.policies.shape
+    return networks.SFNetwork(P, member.info["num_actions"], D, tuple(member.info["hidden"]))
+
+
+def make_member(params, policies, hidden, num_actions=4, **info) -> Member:
+    return Member(
+        params=params,
+        policies=np.asarray(policies, np.float32),
+        info={"hidden": list(hidden), "num_actions": num_actions, **info},
+    )
+
+
+def create(member: Member, env: EnvParams, feature: str = "phi") -> Library:
+    num_seeds = jax.tree.leaves(member.params)[0].shape[0]
+    return Library(members=(member,), feature=feature, env=env, num_seeds=num_seeds)
+
+
+def add(library: Library, other: Library | Member) -> Library:
+    """The library grown with the SFs of newly trained policies (another library or member)."""
+    members = other.members if isinstance(other, Library) else (other,)
+    for m in members:
+        if m.policies.shape[1] != library.num_features:
+            raise LibraryError(
+                f"add: member with {m.policies.shape[1]} features; the library has "
+                f"{library.num_features}"
+            )
+        seeds = jax.tree.leaves(m.params)[0].shape[0]
+        if seeds != library.num_seeds:
+            raise LibraryError(
+                f"add: member with {seeds} seeds; the library has {library.num_seeds}"
+            )
+    if isinstance(other, Library) and other.feature != library.feature:
+        raise LibraryError(f"add: feature {other.feature!r} differs from {library.feature!r}")
+    return library._replace(members=library.members + tuple(members))
+
+
+def psi(library: Library, obs: jax.Array) -> jax.Array:
+    """The library's SFs for one seed's params: obs [..., 11, 11, C] -> [S, ..., P, A, D]."""
+    outs = [jax.vmap(_net(m).apply, in_axes=(0, None))(m.params, obs) for m in library.members]
+    return jnp.concatenate(outs, axis=-3)
+
+
+def check_tasks(library: Library, tasks) -> jnp.ndarray:
+    tasks = np.asarray(tasks, np.float32)
+    if tasks.ndim == 1:
+        tasks = tasks[None]
+    if tasks.ndim != 2 or tasks.shape[1] != library.num_features:
+        raise LibraryError(
+            f"tasks of shape {tuple(np.shape(tasks))} are invalid: each w must have length "
+            f"{library.num_features} (the library's feature dimension)"
+        )
+    return jnp.asarray(tasks)
+
+
+def evaluate(
+    library: Library, tasks, key: jax.Array, num_episodes: int, env: EnvParams | None = None
+) -> np.ndarray:
+    """Greedy GPI episodes for each task w (reward phi . w), for every seed.
+
+    Args:
+      tasks: [K, D] (or one w [D]). num_episodes: episodes per task and seed.
+      env: environment settings (default: the library's, with 50-step episodes).
+
+    Returns:
+      returns: float [S, K, num_episodes].
+    """
+    tasks = check_tasks(library, tasks)
+    env = env or EnvParams(**{**_env_dict(library.env), "episode_length": 50})
+    members = [(m.params, _net(m)) for m in library.members]
+
+    def one_seed(params_list, key):
+        def policy_for(w):
+            def policy(obs):
+                out = [net.apply(p, obs) for p, (_, net) in zip(params_list, members, strict=True)]
+                return gpi.gpi_action(jnp.concatenate(out, axis=-3), w)
+
+            return policy
+
+        keys = jax.random.split(key, tasks.shape[0])
+        return jax.lax.map(
+            lambda wk: actor.evaluate(policy_for(wk[0]), env, wk[1], num_episodes, w=wk[0]),
+            (tasks, keys),
+        )
+
+    keys = jax.random.split(key, library.num_seeds)
+    params = [p for p, _ in members]
+    return np.asarray(jax.jit(jax.vmap(one_seed))(params, keys))
+
+
+# -- disk ----------------------------------------------------------------------------------
+
+
+def _env_dict(env: EnvParams) -> dict:
+    return {
+        "episode_length": env.episode_length,
+        "num_objects": env.num_objects,
+        "num_types": env.num_types,
+        "respawn": env.respawn,
+        "task": env.task,
+        "w": list(env.w),
+    }
+
+
+def save(path: str, library: Library) -> None:
+    """Writes the library to `path` atomically (a temporary directory, then a rename)."""
+    path = os.path.abspath(path)
+    parent = os.path.dirname(path)
+    os.makedirs(parent, exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix=".library-", dir=parent)
+    try:
+        checkpointer = ocp.StandardCheckpointer()
+        for i, m in enumerate(library.members):
+            checkpointer.save(os.path.join(tmp, "members", str(i)), jax.device_get(m.params))
+        checkpointer.wait_until_finished()
+        checkpointer.close()
+        meta = {
+            "version": VERSION,
+            "feature": library.feature,
+            "num_features": library.num_features,
+            "num_seeds": library.num_seeds,
+            "env": _env_dict(library.env),
+            "members": [{"policies": m.policies.tolist(), **m.info} for m in library.members],
+        }
+        with open(os.path.join(tmp, "metadata.json"), "w") as f:
+            json.dump(meta, f, indent=2)
+        if os.path.exists(path):
+            old = path + ".old"
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(path, old)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def load(path: str) -> Library:
+    """Reads a library written by `save`; a clear `LibraryError` if missing or corrupt."""
+    meta_path = os.path.join(path, "metadata.json")
+    if not os.path.isfile(meta_path):
+        raise LibraryError(
+            f"library {path!r} not found: no metadata.json (written by library.save)"
+        )
+    try:
+        with open(meta_path) as f:
+            meta = json.load(f)
+        env = EnvParams(**{**meta["env"], "w": tuple(meta["env"]["w"])})
+        members = []
+        checkpointer = ocp.StandardCheckpointer()
+        for i, info in enumerate(meta["members"]):
+            info = dict(info)
+            policies = np.asarray(info.pop("policies"), np.float32)
+            member = make_member(None, policies, **info)
+            shapes = jax.eval_shape(
+                lambda member=member: jax.vmap(_net(member).init, in_axes=(0, None))(
+                    jax.random.split(jax.random.key(0), meta["num_seeds"]),
+                    jnp.zeros(env.obs_shape),
+                )
+            )
+            params = checkpointer.restore(
+                os.path.join(os.path.abspath(path), "members", str(i)), shapes
+            )
+            members.append(member._replace(params=params))
+        checkpointer.close()
+    except LibraryError:
+        raise
+    except Exception as error:  # noqa: BLE001 - any failure to read means a corrupt library
+        first = str(error).strip().splitlines()
+        raise LibraryError(
+            f"library {path!r} is corrupt: {type(error).__name__}: {first[0] if first else ''}"
+        ) from None
+    return Library(
+        members=tuple(members), feature=meta["feature"], env=env, num_seeds=meta["num_seeds"]
+    )
