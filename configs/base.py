@@ -11,6 +11,7 @@ import ml_collections
 
 def get_config() -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict()
+    c.job = "train"  # "train" (an agent) or "gpi_eval" (evaluate saved SF libraries)
     c.agent = "dqn"  # one of sfagents.train.AGENTS
     c.seed = 0  # seed of member 0; member s uses seed + s
     c.num_seeds = 10  # independent runs, a vmapped axis sharded across devices
@@ -27,6 +28,11 @@ def get_config() -> ml_collections.ConfigDict:
     c.sf = ml_collections.ConfigDict()
     c.sf.policies = ((1.0, 0.0), (0.0, 1.0))  # agent "sf": the policy set, one w_p per row
     # agent "sf" evaluates GPI over its policies on env.w (Fig. 5A's zero-shot line)
+
+    c.gpi_eval = ml_collections.ConfigDict()
+    c.gpi_eval.libraries = ("Pi12=runs/sf_12/library",)  # job "gpi_eval": name=path pairs
+    c.gpi_eval.num_episodes = 1000  # GPI episodes per task and seed (SPEC section 4.3)
+    c.gpi_eval.figure = "6a"  # names the polar plot, fig<figure>.png
 
     c.network = ml_collections.ConfigDict()
     c.network.hidden = (64, 128)  # ReLU torso widths

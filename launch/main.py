@@ -110,6 +110,10 @@ def main(argv):
     workdir = _WORKDIR.value
     if not workdir:
         fail("--workdir is required: the run directory to create or resume")
+    if config.job == "gpi_eval":
+        return run_gpi_eval(config, workdir)
+    if config.job != "train":
+        fail(f"config.job={config.job!r} is invalid: allowed 'train' or 'gpi_eval'")
     try:
         settings = config_lib.validate(config, tuple(train.AGENTS))
     except config_lib.ConfigError as error:
@@ -140,6 +144,38 @@ def main(argv):
         print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
         return 128 + stop.signum
     print(json.dumps(results, indent=2, sort_keys=True))
+    return 0
+
+
+def run_gpi_eval(config, workdir: str) -> int:
+    """Evaluates saved SF libraries (configs/gpi_eval.py); checks every library first."""
+    from sfagents import gpi_eval, library, metrics
+
+    libraries = {}
+    for entry in config.gpi_eval.libraries:
+        name, sep, path = entry.partition("=")
+        if not sep or not name or not path:
+            fail(f"config.gpi_eval.libraries entry {entry!r} is invalid: allowed name=path")
+        libraries[name] = path
+        try:
+            library.load(path)
+        except library.LibraryError as error:
+            fail(f"config.gpi_eval.libraries {name}: {error}")
+    episodes = config.gpi_eval.num_episodes
+    if not isinstance(episodes, int) or episodes < 1:
+        fail(f"config.gpi_eval.num_episodes={episodes!r} is invalid: allowed an int >= 1")
+    os.makedirs(workdir, exist_ok=True)
+    metrics.write_json(os.path.join(workdir, "config.json"), resolved(config))
+    results = gpi_eval.evaluate_sets(
+        libraries, episodes, config.seed, workdir, config.gpi_eval.figure
+    )
+    for name, r in results["sets"].items():
+        w3 = r["w3"]
+        print(
+            f"{name}: w3 {w3['mean']:.3f} +- {w3['sem']:.3f} ({w3['n_seeds']} seeds); "
+            f"19 tasks " + " ".join(f"{m:.2f}" for m in r["task_means"])
+        )
+    print(f"results: {os.path.join(workdir, 'results.json')}")
     return 0
 
 

@@ -1,0 +1,61 @@
+"""Zero-shot GPE + GPI of saved SF libraries on w3 and the 19 test tasks (paper Fig. 5A's
+horizontal line, Fig. 6A and 6B; SPEC section 4.3).
+"""
+
+from __future__ import annotations
+
+import os
+
+import jax
+import numpy as np
+
+from sfagents import library, metrics, plots
+
+ANGLES_DEG = tuple(range(-90, 181, 15))  # 19 tasks
+W3 = (1.0, -1.0)
+
+
+def fig6_tasks(angles_deg=ANGLES_DEG) -> np.ndarray:
+    """SPEC section 4.3: u = [sin theta, cos theta], w = u / sum(max(u, 0)), clipped to +-1000.
+
+    Returns float32 [19, 2]. Where no entry of u is positive the division gives
+    +-inf (or a huge number from cos(90 deg) ~ 6e-17) and the clip keeps the
+    direction: [-1000, 1] at -90 deg, [1, -1000] at 180 deg.
+    """
+    theta = np.deg2rad(np.asarray(angles_deg, np.float64))
+    u = np.stack([np.sin(theta), np.cos(theta)], axis=-1)
+    with np.errstate(divide="ignore"):
+        w = u / np.maximum(u, 0.0).sum(axis=-1, keepdims=True)
+    return np.clip(w, -1000.0, 1000.0).astype(np.float32)
+
+
+def evaluate_sets(
+    libraries: dict[str, str], num_episodes: int, seed: int, workdir: str, figure: str
+) -> dict:
+    """Evaluates each named library on w3 and the 19 tasks; writes results.json and a polar PNG.
+
+    Returns per set: `w3` (mean, sem, n_seeds over seeds of the per-seed mean
+    return), `tasks` (19 such entries, in ANGLES_DEG order) and `task_means`.
+    """
+    tasks = np.concatenate([np.asarray([W3], np.float32), fig6_tasks()])
+    results = {"angles_deg": list(ANGLES_DEG), "num_episodes": num_episodes, "sets": {}}
+    for i, (name, path) in enumerate(libraries.items()):
+        lib = library.load(path)
+        key = jax.random.fold_in(jax.random.key(seed), i)
+        returns = library.evaluate(lib, tasks, key, num_episodes)  # [S, K, N]
+        per_seed = returns.mean(axis=-1)  # [S, K]
+        entries = [metrics.mean_sem(per_seed[:, k]) for k in range(tasks.shape[0])]
+        results["sets"][name] = {
+            "library": os.path.abspath(path),
+            "w3": entries[0],
+            "tasks": entries[1:],
+            "task_means": [e["mean"] for e in entries[1:]],
+        }
+    metrics.write_json(os.path.join(workdir, "results.json"), results)
+    plots.polar_returns(
+        os.path.join(workdir, f"fig{figure}.png"),
+        ANGLES_DEG,
+        {name: r["task_means"] for name, r in results["sets"].items()},
+        title=f"Fig. {figure}: GPE + GPI on 19 tasks ({num_episodes} episodes per task)",
+    )
+    return results

@@ -1,0 +1,79 @@
+"""Matplotlib figures of results; each redraws from numbers on disk, without retraining."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str) -> None:
+    """Writes a figure atomically (temporary file, then rename)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".png", dir=folder)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def polar_returns(
+    path: str, angles_deg: Sequence[float], curves: Mapping[str, Sequence[float]], title: str
+) -> None:
+    """Paper Fig. 6: one closed line per policy set; direction = task, radius = mean return.
+
+    A task at angle theta has direction u = [sin theta, cos theta] in the (w[0], w[1])
+    plane, drawn at polar angle atan2(u[1], u[0]) = 90 deg - theta.
+    """
+    plt = _pyplot()
+    fig = plt.figure(figsize=(5.5, 5.5))
+    ax = fig.add_subplot(projection="polar")
+    directions = np.deg2rad(90.0 - np.asarray(angles_deg, float))
+    for name, radius in curves.items():
+        ax.plot(
+            directions, np.maximum(np.asarray(radius, float), 0.0), marker="o", ms=3, label=name
+        )
+    ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=8, bbox_to_anchor=(-0.1, -0.1))
+    _save(fig, path)
+    plt.close(fig)
+
+
+def learning_curves(
+    path: str,
+    curves: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float]]],
+    hlines: Mapping[str, tuple[float, float]] | None = None,
+    xlabel: str = "transitions",
+    title: str = "",
+) -> None:
+    """Mean curves with one standard error shaded: name -> (x, mean, sem); hlines: name -> (mean, sem)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for name, (x, mean, sem) in curves.items():
+        x, mean, sem = (np.asarray(v, float) for v in (x, mean, sem))
+        (line,) = ax.plot(x, mean, label=name)
+        ax.fill_between(x, mean - sem, mean + sem, color=line.get_color(), alpha=0.2)
+    for name, (mean, sem) in (hlines or {}).items():
+        line = ax.axhline(mean, linestyle="--", label=name, color=None)
+        ax.axhspan(mean - sem, mean + sem, color=line.get_color(), alpha=0.1)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("average sum of rewards")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+    plt.close(fig)
