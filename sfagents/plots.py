@@ -61,7 +61,11 @@ def learning_curves(
     xlabel: str = "transitions",
     title: str = "",
 ) -> None:
-    """Mean curves with one standard error shaded: name -> (x, mean, sem); hlines: name -> (mean, sem)."""
+    """Mean curves with one standard error shaded.
+
+    Args:
+      curves: name -> (x, mean, sem). hlines: name -> (mean, sem), drawn dashed.
+    """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for name, (x, mean, sem) in curves.items():

@@ -1,0 +1,66 @@
+"""A tiny SF library run through the launcher, then the gpi_eval job on it."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = [
+    "--config.num_seeds=2",
+    "--config.train.num_episodes=40",
+    "--config.train.eval_every_episodes=20",
+    "--config.train.eval_episodes=2",
+    "--config.actor.num_envs=2",
+    "--progress=false",
+]
+
+
+def launch(*args):
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "launch.main", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_sf_library_run_then_gpi_eval(tmp_path):
+    run = tmp_path / "sf_12"
+    out = launch("--config=configs/sf_library.py:policies=12,quick", f"--workdir={run}", *TINY)
+    assert out.returncode == 0, out.stderr[-2000:]
+    meta = json.loads((run / "library" / "metadata.json").read_text())
+    assert meta["members"][0]["policies"] == [[1.0, 0.0], [0.0, 1.0]]
+    assert meta["num_seeds"] == 2 and meta["feature"] == "phi"
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and rows[-1]["transitions"] == 40 * 40
+
+    evaluation = tmp_path / "fig5a"
+    out = launch(
+        "--config=configs/gpi_eval.py:figure=5a,quick",
+        f"--config.gpi_eval.libraries=('Pi12={run / 'library'}',)",
+        "--config.gpi_eval.num_episodes=4",
+        f"--workdir={evaluation}",
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    results = json.loads((evaluation / "results.json").read_text())
+    entry = results["sets"]["Pi12"]
+    assert len(entry["tasks"]) == 19 and entry["w3"]["n_seeds"] == 2
+    assert np.isfinite(entry["task_means"]).all()
+    assert (evaluation / "fig5a.png").stat().st_size > 1000
+
+
+def test_gpi_eval_refuses_a_missing_library(tmp_path):
+    out = launch(
+        "--config=configs/gpi_eval.py:figure=5a",
+        f"--config.gpi_eval.libraries=('Pi12={tmp_path / 'nowhere'}',)",
+        f"--workdir={tmp_path / 'out'}",
+    )
+    assert out.returncode == 2
+    assert "not found" in out.stderr and out.stderr.count("\n") == 1
+    assert not (tmp_path / "out").exists()
