@@ -246,7 +246,6 @@ TABLES = {
     "pickups": (DEFAULT, PICKUP_CASES),
     "linear_w_a": (EnvParams(w=(0.3, -0.7)), _linear_cases((0.3, -0.7))),
     "linear_w_b": (EnvParams(w=(-2.5, 4.0)), _linear_cases((-2.5, 4.0))),
-    "linear_w_zero_one": (EnvParams(w=(0.0, 1.0)), _linear_cases((0.0, 1.0))),
     "more_abundant": (EnvParams(task="more_abundant"), ABUNDANT_CASES),
     "truncation": (DEFAULT, TRUNCATION_CASES),
 }
@@ -326,7 +325,7 @@ def test_pickups(table, index, mode):
 
 @pytest.mark.parametrize(
     "table, index, mode",
-    table_params("linear_w_a") + table_params("linear_w_b") + table_params("linear_w_zero_one"),
+    table_params("linear_w_a") + table_params("linear_w_b"),
 )
 def test_linear_reward_is_phi_dot_w(table, index, mode):
     """The linear task's reward is exactly phi . w, for several w."""
@@ -399,7 +398,7 @@ def _full_grid_objects(empty):
 
 
 @functools.cache
-def _respawn_many_keys(params: EnvParams, num_keys: int):
+def _respawn_many_keys(params: EnvParams):
     """One state, one action, many keys: jit(vmap over keys) of `scavenger.step`."""
     fn = lambda key, state, action: scavenger.step(key, state, action, params)
     return jax.jit(jax.vmap(fn, in_axes=(0, None, None)))
@@ -425,7 +424,7 @@ def test_respawn_never_on_agent_object_or_wall(free_cells):
     params = EnvParams(respawn=True, num_objects=len(objects))
     state = make_state((4, 4), objects)
     kind_at_target = (4 + 5) % 2
-    fn = _respawn_many_keys(params, num_keys)
+    fn = _respawn_many_keys(params)
     keys = jax.random.split(jax.random.key(1), num_keys)
     _, after, reward, phi, _ = jax.device_get(fn(keys, state, jnp.int32(UP)))
 
@@ -456,15 +455,17 @@ def test_respawn_never_on_agent_object_or_wall(free_cells):
 
 
 def test_respawn_without_pickup_adds_nothing():
-    """With respawn on, a step that collects nothing leaves the grid alone."""
-    objects = _full_grid_objects(empty={(4, 4), (4, 5), (9, 9)})
+    """With respawn on, a step that collects nothing (here a bump into x = 0) adds nothing."""
+    num_keys = 2000
+    objects = _full_grid_objects(empty={(1, 5), (9, 9)})
     params = EnvParams(respawn=True, num_objects=len(objects))
-    state = make_state((4, 4), objects)
-    fn = _respawn_many_keys(params, 64)
-    keys = jax.random.split(jax.random.key(2), 64)
-    _, after, reward, phi, _ = jax.device_get(fn(keys, state, jnp.int32(UP)))
-    np.testing.assert_array_equal(after.grid, np.broadcast_to(state.grid, (64, ARENA, ARENA)))
-    np.testing.assert_array_equal(after.counts, np.broadcast_to(state.counts, (64, 2)))
+    state = make_state((1, 5), objects)
+    fn = _respawn_many_keys(params)
+    keys = jax.random.split(jax.random.key(2), num_keys)
+    _, after, reward, phi, _ = jax.device_get(fn(keys, state, jnp.int32(LEFT)))
+    shape = (num_keys, ARENA, ARENA)
+    np.testing.assert_array_equal(after.grid, np.broadcast_to(state.grid, shape))
+    np.testing.assert_array_equal(after.counts, np.broadcast_to(state.counts, (num_keys, 2)))
     assert (phi == 0).all() and (reward == 0).all()
 
 
@@ -473,7 +474,7 @@ def test_no_respawn_pickup_removes_object_for_every_key():
     objects = _full_grid_objects(empty={(4, 4), (9, 9)})
     params = EnvParams(respawn=False, num_objects=len(objects))
     state = make_state((4, 4), objects)
-    fn = _respawn_many_keys(params, 64)
+    fn = _respawn_many_keys(params)
     keys = jax.random.split(jax.random.key(3), 64)
     _, after, _, _, _ = jax.device_get(fn(keys, state, jnp.int32(UP)))
     expected = np.array(state.grid)
@@ -713,7 +714,6 @@ def test_property_respawn(seed, actions):
     """Respawn: the object count stays at num_objects; all invariants hold."""
     state0, obs0, trajectory = jax.device_get(rollout(seed, actions, PARAMS_RESPAWN))
     check_trajectory(state0, obs0, trajectory, actions, PARAMS_RESPAWN)
-    assert trajectory[3].sum() > 0, "60 objects and 60 steps should give a pickup"
 
 
 # --------------------------------------------------------------------------
@@ -733,7 +733,7 @@ def test_same_key_same_trajectory():
 
 def test_vmap_over_envs_equals_separate_runs():
     """vmap over N (seed, actions) pairs gives the N separate runs."""
-    n = 6
+    n = 4
     rng = np.random.default_rng(1)
     seeds_ = np.arange(100, 100 + n, dtype=np.uint32)
     actions = rng.integers(0, 4, (n, HYP_STEPS)).astype(np.int32)

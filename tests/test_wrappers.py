@@ -230,7 +230,12 @@ def test_auto_reset_hand_built_episode():
     np.testing.assert_array_equal(out.phi, expected_phi[3])
     np.testing.assert_array_equal(out.episode_return, [1, 2, 0, -2])
     # The bootstrap target is the episode's own last observation (end states by hand).
-    last = [((2, 6), {(7, 7): 2}), ((9, 5), {(1, 9): 2}), ((1, 1), {(1, 2): 2}), ((3, 1), {(4, 4): 1})]
+    last = [  # (agent, {cell: grid code}) at the end of the episode
+        ((2, 6), {(7, 7): 2}),
+        ((9, 5), {(1, 9): 2}),
+        ((1, 1), {(1, 2): 2}),
+        ((3, 1), {(4, 4): 1}),
+    ]
     for e, (agent, cells) in enumerate(last):
         grid = np.zeros((11, 11), np.int8)
         for cell, code in cells.items():
@@ -284,6 +289,8 @@ def test_auto_reset_random_rollout(params, batch_shape):
         new, out = jax.device_get(step(keys[i - 1], state, action))
         assert out.obs_tp1.shape == (*batch_shape, 11, 11, 4)
         assert out.phi.shape == (*batch_shape, 2) and out.done.shape == batch_shape
+        assert out.done.dtype == np.bool_ and out.reward.dtype == np.float32
+        assert out.phi.dtype == np.float32 and out.episode_return.dtype == np.float32
         end = i % length == 0
         np.testing.assert_array_equal(out.done, np.full(batch_shape, end))
         running = running + out.reward
