@@ -53,6 +53,8 @@ def parse_flags(argv: list[str]) -> list[str]:
     """absl parsing, with every flag or config error reduced to one line and exit 2."""
     try:
         rest = flags.FLAGS(argv)
+        if _CONFIG.value is None:
+            fail("--config is required: an experiment file, e.g. --config=configs/dqn_w3.py:quick")
         _CONFIG.value.to_dict()  # loads the file and applies --config.* overrides
     except SystemExit:
         raise
@@ -104,7 +106,7 @@ def main(argv):
     del argv
     logging.set_verbosity(logging.WARNING)
     from sfagents import config as config_lib
-    from sfagents import metrics, train
+    from sfagents import metrics, parallel, train
 
     config = _CONFIG.value
     workdir = _WORKDIR.value
@@ -116,7 +118,8 @@ def main(argv):
         fail(f"config.job={config.job!r} is invalid: allowed 'train' or 'gpi_eval'")
     try:
         settings = config_lib.validate(config, tuple(train.AGENTS))
-    except config_lib.ConfigError as error:
+        parallel.seed_mesh(settings.num_seeds, settings.num_devices)
+    except (config_lib.ConfigError, ValueError) as error:
         fail(str(error))
     data = resolved(config)
     config_path = os.path.join(workdir, "config.json")
@@ -140,6 +143,8 @@ def main(argv):
     metrics.write_json(config_path, data)
     try:
         results = train.run(settings, workdir, progress=_PROGRESS.value)
+    except train.RunError as error:
+        fail(str(error))
     except train.Stop as stop:
         print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
         return 128 + stop.signum

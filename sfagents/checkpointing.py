@@ -59,7 +59,13 @@ class Checkpointer:
         self._manager = ocp.CheckpointManager(self.directory, options=options)
 
     def save(self, step: int, state: PyTree) -> None:
-        """Saves `state` under `step` and waits until it is on disk."""
+        """Saves `state` under `step` and waits until it is on disk.
+
+        A step already on disk is replaced: after a fall-back from a corrupt
+        newest checkpoint, training reaches that step again and rewrites it.
+        """
+        if step in self.steps():
+            self._manager.delete(step)
         self._manager.save(step, args=ocp.args.StandardSave(to_saveable(state)), force=True)
         self._manager.wait_until_finished()
 

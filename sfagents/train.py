@@ -174,6 +174,10 @@ class Trainer:
 # -- the run -------------------------------------------------------------------------------
 
 
+class RunError(Exception):
+    """A run directory whose files disagree with each other (reported in one line)."""
+
+
 class Stop(Exception):
     """Raised after a checkpoint when SIGINT or SIGTERM asked the run to stop."""
 
@@ -199,7 +203,7 @@ def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
     done_evals = int(state.num_evals)
     rows = metrics.read_rows(rows_path)[:done_evals]
     if len(rows) != done_evals:
-        raise RuntimeError(
+        raise RunError(
             f"{rows_path} holds {len(rows)} complete rows but the checkpoint is at evaluation "
             f"{done_evals}; delete the run directory or pass --restart"
         )
