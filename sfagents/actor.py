@@ -69,14 +69,15 @@ def rollout(
         state, stats = carry
         key, t = inputs
         key_act, key_env, key_episode = jax.random.split(key, 3)
-        action, record = agent.act(params, state.extra, state.env.obs, key_act, epsilon)
+        action, extra, record = agent.act(params, state.extra, state.env.obs, key_act, epsilon)
         episode_end = (t + 1) % length == 0
         env, out = wrappers.step(key_env, state.env, action, env_params, episode_end)
+        extra = agent.observe(extra, out.phi)
         extra = jax.lax.cond(
             episode_end,
             lambda e: agent.begin_episode(key_episode, e),
             lambda e: e,
-            state.extra,
+            extra,
         )
         transition = Transition(
             obs_tm1=state.env.obs,
@@ -102,28 +103,39 @@ def rollout(
 
 
 def evaluate(
-    policy: Callable[[jax.Array], jax.Array],
+    policy: Callable,
     env_params: EnvParams,
     key: jax.Array,
     num_episodes: int,
     w: jax.Array | None = None,
+    policy_state: PyTree = (),
+    observe: Callable | None = None,
 ) -> jax.Array:
-    """Episodes of a deterministic `policy` (obs [E, 11, 11, C] -> action [E]) on fresh
-    environments, all in parallel; returns their returns [num_episodes].
+    """Episodes of a deterministic policy on fresh environments, all in parallel.
 
-    The score of SPEC section 3: the undiscounted sum of rewards over one
-    episode of `env_params.episode_length` steps. With `w` [D] the reward is
-    phi . w (a linear task chosen at run time) instead of the environment's.
+    Args:
+      policy: (obs [E, 11, 11, C], policy_state) -> (action [E], policy_state).
+      w: optional [D]; the reward is then phi . w (a linear task chosen at run
+        time) instead of the environment's.
+      policy_state: the policy's initial per-env state (e.g. an option held).
+      observe: optional (policy_state, phi [E, D]) -> policy_state after each step.
+
+    Returns:
+      The undiscounted return of each episode [num_episodes] (SPEC section 3).
     """
     key_reset, key_run = jax.random.split(key)
     state = wrappers.reset(key_reset, env_params, (num_episodes,))
     never = jnp.zeros((), bool)  # one episode: no reset
 
-    def one_step(state, key):
-        state, out = wrappers.step(key, state, policy(state.obs), env_params, never)
+    def one_step(carry, key):
+        state, policy_state = carry
+        action, policy_state = policy(state.obs, policy_state)
+        state, out = wrappers.step(key, state, action, env_params, never)
+        if observe is not None:
+            policy_state = observe(policy_state, out.phi)
         reward = out.reward if w is None else out.phi @ w
-        return state, reward
+        return (state, policy_state), reward
 
     keys = jax.random.split(key_run, env_params.episode_length)
-    _, rewards = jax.lax.scan(one_step, state, keys)
+    _, rewards = jax.lax.scan(one_step, (state, policy_state), keys)
     return jnp.sum(rewards, axis=0)

@@ -46,13 +46,30 @@ class LearnerConfig(NamedTuple):
     target_period: int = 0
 
 
+FROZEN = "frozen"  # a top-level params entry the optimiser leaves as it is
+
+
+def _labels(params):
+    if isinstance(params, dict) and FROZEN in params:
+        return {
+            k: jax.tree.map(lambda _, k=k: k if k == FROZEN else "train", v)
+            for k, v in params.items()
+        }
+    return jax.tree.map(lambda _: "train", params)
+
+
 def optimizer(cfg: LearnerConfig) -> optax.GradientTransformation:
-    return optax.adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2, eps=cfg.adam_eps)
+    """Adam (SPEC section 2) on every parameter except a top-level "frozen" entry."""
+    adam = optax.adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2, eps=cfg.adam_eps)
+    return optax.multi_transform({"train": adam, FROZEN: optax.set_to_zero()}, _labels)
 
 
-def init(agent: Agent, cfg: LearnerConfig, key: jax.Array, example: Transition) -> LearnerState:
-    """Fresh parameters and optimiser state; `example` is one unbatched transition."""
-    params = agent.init_params(key)
+def init(
+    agent: Agent, cfg: LearnerConfig, key: jax.Array, example: Transition, index=0
+) -> LearnerState:
+    """Fresh parameters and optimiser state; `example` is one unbatched transition and
+    `index` the seed's position in the run."""
+    params = agent.init_params(key, index)
     return LearnerState(
         params=params,
         target_params=params if cfg.target_period > 0 else (),

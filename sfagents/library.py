@@ -135,9 +135,9 @@ def evaluate(
 
     def one_seed(params_list, key):
         def policy_for(w):
-            def policy(obs):
+            def policy(obs, _):
                 out = [net.apply(p, obs) for p, (_, net) in zip(params_list, members, strict=True)]
-                return gpi.gpi_action(jnp.concatenate(out, axis=-3), w)
+                return gpi.gpi_action(jnp.concatenate(out, axis=-3), w), ()
 
             return policy
 

@@ -84,7 +84,7 @@ class Trainer:
         self._chunk = jax.jit(self._chunk_fn, donate_argnums=0)
 
     # -- state -----------------------------------------------------------------------------
-    def _init_seed(self, seed: jax.Array) -> SeedState:
+    def _init_seed(self, seed: jax.Array, index: jax.Array) -> SeedState:
         s, agent = self.settings, self.agent
         key_learner, key_actor, key_run = jax.random.split(jax.random.key(seed), 3)
         actor_state = actor.init(agent, s.env, s.num_envs, key_actor)
@@ -92,7 +92,7 @@ class Trainer:
             lambda: actor.rollout(
                 agent,
                 s.env,
-                agent.init_params(key_learner),
+                agent.init_params(key_learner, index),
                 actor_state,
                 key_run,
                 jnp.zeros((), jnp.int32),
@@ -102,7 +102,7 @@ class Trainer:
         )
         example = jax.tree.map(lambda x: jnp.zeros(x.shape[2:], x.dtype), example)
         return SeedState(
-            learner=learner.init(agent, s.learner, key_learner, example),
+            learner=learner.init(agent, s.learner, key_learner, example, index),
             actor=actor_state,
             key=key_run,
             ema=jnp.zeros((), jnp.float32),
@@ -113,7 +113,7 @@ class Trainer:
         s = self.settings
         seeds = jnp.arange(s.seed, s.seed + s.num_seeds, dtype=jnp.uint32)
         state = TrainState(
-            seeds=jax.jit(jax.vmap(self._init_seed))(seeds),
+            seeds=jax.jit(jax.vmap(self._init_seed))(seeds, jnp.arange(s.num_seeds)),
             env_steps=jnp.zeros((), jnp.int32),
             num_evals=jnp.zeros((), jnp.int32),
         )
@@ -147,8 +147,15 @@ class Trainer:
         (learner_state, actor_state), (losses, stats) = jax.lax.scan(
             iteration, (seed.learner, seed.actor), (jax.random.split(key_train, U), clock)
         )
-        policy = lambda obs: agent.act_greedy(learner_state.params, obs)  # noqa: E731
-        returns = actor.evaluate(policy, s.eval_env, key_eval, s.eval_episodes)
+        key_eval, key_extra = jax.random.split(key_eval)
+        returns = actor.evaluate(
+            lambda obs, extra: agent.act_greedy(learner_state.params, extra, obs),
+            s.eval_env,
+            key_eval,
+            s.eval_episodes,
+            policy_state=agent.init_extra(key_extra, s.eval_episodes),
+            observe=agent.observe,
+        )
         ema = ema_update(seed.ema, returns)
         episodes = jnp.sum(stats.episodes)
         row = {

@@ -41,11 +41,14 @@ def make(obs_shape, num_actions: int = 4, hidden=(64, 128), gamma: float = 0.9) 
     """Builds the Q-learning agent for observations of shape `obs_shape` [11, 11, C]."""
     net = networks.MLP(hidden=tuple(hidden), num_outputs=num_actions)
 
-    def init_params(key):
+    def init_params(key, index=0):
         return net.init(key, jnp.zeros(obs_shape, jnp.float32))
 
     def act(params, extra, obs, key, epsilon):
-        return epsilon_greedy(key, net.apply(params, obs), epsilon), ()
+        return epsilon_greedy(key, net.apply(params, obs), epsilon), extra, ()
+
+    def act_greedy(params, extra, obs):
+        return jnp.argmax(net.apply(params, obs), axis=-1).astype(jnp.int32), extra
 
     def loss(params, target_params, batch: Transition):
         q_tm1 = net.apply(params, batch.obs_tm1)
@@ -60,6 +63,7 @@ def make(obs_shape, num_actions: int = 4, hidden=(64, 128), gamma: float = 0.9) 
         init_extra=lambda key, num_envs: (),
         begin_episode=lambda key, extra: extra,
         act=act,
-        act_greedy=lambda params, obs: jnp.argmax(net.apply(params, obs), axis=-1),
+        act_greedy=act_greedy,
+        observe=lambda extra, phi: extra,
         loss=loss,
     )

@@ -34,7 +34,7 @@ def make(
     eval_w = jnp.asarray(eval_w, jnp.float32)
     net = networks.SFNetwork(num_policies, num_actions, num_features, tuple(hidden))
 
-    def init_params(key):
+    def init_params(key, index=0):
         return net.init(key, jnp.zeros(obs_shape, jnp.float32))
 
     def draw(key, num_envs):
@@ -42,10 +42,10 @@ def make(
 
     def act(params, p, obs, key, epsilon):
         q = gpi.own_policy_values(net.apply(params, obs), W, p)
-        return epsilon_greedy(key, q, epsilon), p
+        return epsilon_greedy(key, q, epsilon), p, p
 
-    def act_greedy(params, obs):
-        return gpi.gpi_action(net.apply(params, obs), eval_w)
+    def act_greedy(params, p, obs):
+        return gpi.gpi_action(net.apply(params, obs), eval_w), p
 
     def loss(params, target_params, batch: Transition):
         p = batch.extra
@@ -63,5 +63,6 @@ def make(
         begin_episode=lambda key, p: draw(key, p.shape[0]),
         act=act,
         act_greedy=act_greedy,
+        observe=lambda p, phi: p,
         loss=loss,
     )
