@@ -29,6 +29,11 @@ def get_config() -> ml_collections.ConfigDict:
     c.sf.policies = ((1.0, 0.0), (0.0, 1.0))  # agent "sf": the policy set, one w_p per row
     # agent "sf" evaluates GPI over its policies on env.w (Fig. 5A's zero-shot line)
 
+    c.omega = ml_collections.ConfigDict()
+    c.omega.library = "runs/sf_12/library"  # agent "omega": the SF library GPI executes with
+    c.omega.hold_steps = 1  # primitive steps a chosen w is held (1: the reference)
+    c.omega.until_pickup = False  # also end the held w when an object is collected
+
     c.gpi_eval = ml_collections.ConfigDict()
     c.gpi_eval.libraries = ("Pi12=runs/sf_12/library",)  # job "gpi_eval": name=path pairs
     c.gpi_eval.num_episodes = 1000  # GPI episodes per task and seed (SPEC section 4.3)

@@ -68,6 +68,9 @@ class Settings:
     eval_env: EnvParams
     hidden: tuple[int, ...]
     policies: tuple[tuple[float, ...], ...]
+    omega_library: str
+    omega_hold_steps: int
+    omega_until_pickup: bool
     num_envs: int
     epsilon: float
     unroll_length: int
@@ -191,6 +194,9 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         eval_env=eval_env,
         hidden=hidden,
         policies=policies,
+        omega_library=str(c.omega.library),
+        omega_hold_steps=_int(c, "omega.hold_steps", 1),
+        omega_until_pickup=bool(c.omega.until_pickup),
         num_envs=num_envs,
         epsilon=epsilon,
         unroll_length=unroll,

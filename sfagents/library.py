@@ -89,6 +89,11 @@ def add(library: Library, other: Library | Member) -> Library:
                 f"add: member with {m.policies.shape[1]} features; the library has "
                 f"{library.num_features}"
             )
+        if m.info["num_actions"] != library.members[0].info["num_actions"]:
+            raise LibraryError(
+                f"add: member with {m.info['num_actions']} actions; the library has "
+                f"{library.members[0].info['num_actions']}"
+            )
         seeds = jax.tree.leaves(m.params)[0].shape[0]
         if seeds != library.num_seeds:
             raise LibraryError(
@@ -118,13 +123,20 @@ def check_tasks(library: Library, tasks) -> jnp.ndarray:
 
 
 def evaluate(
-    library: Library, tasks, key: jax.Array, num_episodes: int, env: EnvParams | None = None
+    library: Library,
+    tasks,
+    key: jax.Array,
+    num_episodes: int,
+    env: EnvParams | None = None,
+    env_reward: bool = False,
 ) -> np.ndarray:
     """Greedy GPI episodes for each task w (reward phi . w), for every seed.
 
     Args:
       tasks: [K, D] (or one w [D]). num_episodes: episodes per task and seed.
       env: environment settings (default: the library's, with 50-step episodes).
+      env_reward: score with the environment's own reward (e.g. "more
+        abundant") instead of phi . w: GPI with a fixed w on another task.
 
     Returns:
       returns: float [S, K, num_episodes].
@@ -143,7 +155,9 @@ def evaluate(
 
         keys = jax.random.split(key, tasks.shape[0])
         return jax.lax.map(
-            lambda wk: actor.evaluate(policy_for(wk[0]), env, wk[1], num_episodes, w=wk[0]),
+            lambda wk: actor.evaluate(
+                policy_for(wk[0]), env, wk[1], num_episodes, w=None if env_reward else wk[0]
+            ),
             (tasks, keys),
         )
 
@@ -167,7 +181,12 @@ def _env_dict(env: EnvParams) -> dict:
 
 
 def save(path: str, library: Library) -> None:
-    """Writes the library to `path` atomically (a temporary directory, then a rename)."""
+    """Writes the library to `path` via a temporary directory and renames.
+
+    A new library appears whole or not at all. Replacing an existing one takes
+    two renames (old aside, new in); a crash between them leaves the old
+    library at `path + ".old"`.
+    """
     path = os.path.abspath(path)
     parent = os.path.dirname(path)
     os.makedirs(parent, exist_ok=True)
@@ -201,6 +220,20 @@ def save(path: str, library: Library) -> None:
         raise
 
 
+def _check_like(params, shapes, what: str) -> None:
+    """The restored parameters must have the structure and shapes the metadata describes."""
+    got = jax.tree.structure(params)
+    want = jax.tree.structure(shapes)
+    if got != want:
+        raise ValueError(f"{what} parameters do not match metadata.json's network")
+    for x, ref in zip(jax.tree.leaves(params), jax.tree.leaves(shapes), strict=True):
+        if tuple(np.shape(x)) != tuple(ref.shape) or np.asarray(x).dtype != ref.dtype:
+            raise ValueError(
+                f"{what} parameter of shape {tuple(np.shape(x))} where metadata.json implies "
+                f"{tuple(ref.shape)}"
+            )
+
+
 def load(path: str) -> Library:
     """Reads a library written by `save`; a clear `LibraryError` if missing or corrupt."""
     meta_path = os.path.join(path, "metadata.json")
@@ -212,6 +245,8 @@ def load(path: str) -> Library:
         with open(meta_path) as f:
             meta = json.load(f)
         env = EnvParams(**{**meta["env"], "w": tuple(meta["env"]["w"])})
+        if not meta["members"]:
+            raise ValueError("metadata.json lists no members")
         members = []
         checkpointer = ocp.StandardCheckpointer()
         for i, info in enumerate(meta["members"]):
@@ -227,6 +262,7 @@ def load(path: str) -> Library:
             params = checkpointer.restore(
                 os.path.join(os.path.abspath(path), "members", str(i)), shapes
             )
+            _check_like(params, shapes, f"member {i}")
             members.append(member._replace(params=params))
         checkpointer.close()
     except LibraryError:

@@ -24,15 +24,39 @@ import numpy as np
 import tqdm
 
 from sfagents import actor, checkpointing, learner, library, metrics, parallel
-from sfagents.agents import dqn, sf
+from sfagents.agents import dqn, omega, sf
 from sfagents.config import Settings
 from sfagents.types import Agent, PyTree
 
 EMA_DECAY = 0.995  # SPEC section 3: the reference's smoothing of evaluation returns
 
+
+def make_omega(s: Settings) -> Agent:
+    """omega over the SF library at `s.omega_library` (one member: one SF network)."""
+    lib = library.load(s.omega_library)
+    if len(lib.members) != 1 or lib.num_features != s.env.num_types:
+        raise library.LibraryError(
+            f"config.omega.library={s.omega_library!r} is invalid: allowed a library of one SF "
+            f"network over {s.env.num_types} features (it has {len(lib.members)} members over "
+            f"{lib.num_features})"
+        )
+    member = lib.members[0]
+    return omega.make(
+        s.env.obs_shape,
+        member.params,
+        member.policies,
+        member.info["hidden"],
+        hold_steps=s.omega_hold_steps,
+        until_pickup=s.omega_until_pickup,
+        hidden=s.hidden,
+        gamma=s.discount,
+    )
+
+
 # Agent name -> constructor from settings. One explicit table; no importlib.
 AGENTS: dict[str, Callable[[Settings], Agent]] = {
     "dqn": lambda s: dqn.make(s.env.obs_shape, hidden=s.hidden, gamma=s.discount),
+    "omega": make_omega,
     "sf": lambda s: sf.make(
         s.env.obs_shape, s.policies, s.env.w, hidden=s.hidden, gamma=s.discount
     ),
@@ -278,8 +302,25 @@ def export_sf_library(s: Settings, state: TrainState, workdir: str) -> None:
     library.save(os.path.join(workdir, "library"), library.create(member, s.env))
 
 
+FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
+
+
+def export_fixed_w(s: Settings, state: TrainState, workdir: str) -> None:
+    """An omega run's baselines: GPI with each fixed w of FIXED_W on the run's task, scored
+    by the task's reward (100 episodes per library seed), as `workdir/fixed_w.json`."""
+    lib = library.load(s.omega_library)
+    key = jax.random.fold_in(jax.random.key(s.seed), 7)
+    returns = library.evaluate(lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True)
+    per_seed = returns.mean(axis=-1)  # [S_lib, K]
+    out = {
+        ",".join(f"{x:g}" for x in w): metrics.mean_sem(per_seed[:, k])
+        for k, w in enumerate(FIXED_W)
+    }
+    metrics.write_json(os.path.join(workdir, "fixed_w.json"), out)
+
+
 # Agent name -> what a finished run leaves behind besides results.json.
-EXPORTS = {"sf": export_sf_library}
+EXPORTS = {"sf": export_sf_library, "omega": export_fixed_w}
 
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)

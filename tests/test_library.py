@@ -1,0 +1,311 @@
+"""The SF library (SPEC section 4.5): save, load, grow, evaluate, and its error messages.
+
+Members are built from random `networks.SFNetwork` parameters (two seeds,
+vmapped init) with small torsos; expected SFs come from the network's own
+`apply`, seed by seed, never from `library.psi`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sfagents import library, networks
+from sfagents.envs.scavenger import EnvParams
+from sfagents.library import LibraryError
+
+HIDDEN = (8, 16)
+NUM_ACTIONS = 4
+OBS_SHAPE = EnvParams().obs_shape  # (11, 11, 4)
+
+
+def make_params(key, num_policies, num_features=2, num_seeds=2):
+    net = networks.SFNetwork(num_policies, NUM_ACTIONS, num_features, HIDDEN)
+    keys = jax.random.split(key, num_seeds)
+    return jax.vmap(net.init, in_axes=(0, None))(keys, jnp.zeros(OBS_SHAPE))
+
+
+def make_member(seed, policies, num_seeds=2, **info):
+    policies = np.asarray(policies, np.float32)
+    params = make_params(jax.random.key(seed), *policies.shape, num_seeds=num_seeds)
+    return library.make_member(params, policies, HIDDEN, num_actions=NUM_ACTIONS, **info)
+
+
+def tiny_library(env=None, feature="phi"):
+    member = make_member(0, [[1, 0], [0, 1]], budget=[20, 40], seeds=[0, 1], source="runs/a")
+    return library.create(member, env or EnvParams(), feature=feature)
+
+
+def member_psi(member, obs):
+    """The member's network output seed by seed: [S, B, P, A, D]."""
+    P, D = member.policies.shape
+    net = networks.SFNetwork(P, NUM_ACTIONS, D, HIDDEN)
+    seeds = jax.tree.leaves(member.params)[0].shape[0]
+    return np.stack(
+        [net.apply(jax.tree.map(lambda x, s=s: x[s], member.params), obs) for s in range(seeds)]
+    )
+
+
+def random_obs(seed, batch=5):
+    return jnp.asarray(np.random.default_rng(seed).uniform(size=(batch, *OBS_SHAPE)), jnp.float32)
+
+
+def assert_same_library(loaded, expected):
+    assert loaded.feature == expected.feature
+    assert loaded.env == expected.env
+    assert loaded.num_seeds == expected.num_seeds
+    assert len(loaded.members) == len(expected.members)
+    np.testing.assert_array_equal(loaded.policies, expected.policies)
+    assert loaded.policies.dtype == np.float32
+    for got, want in zip(loaded.members, expected.members, strict=True):
+        np.testing.assert_array_equal(got.policies, want.policies)
+        assert got.info == want.info
+        assert jax.tree.structure(got.params) == jax.tree.structure(want.params)
+        for a, b in zip(jax.tree.leaves(got.params), jax.tree.leaves(want.params), strict=True):
+            assert a.shape == b.shape and a.dtype == b.dtype
+            np.testing.assert_array_equal(a, b)
+
+
+# -- save / load ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "env, feature",
+    [
+        (EnvParams(), "phi"),
+        (EnvParams(episode_length=40, num_objects=7, respawn=True, w=(0.5, -2.0)), "phi_tilde"),
+    ],
+)
+def test_save_load_round_trip(tmp_path, env, feature):
+    lib = tiny_library(env, feature)
+    assert lib.num_seeds == 2 and lib.num_features == 2
+    library.save(str(tmp_path / "lib"), lib)
+    loaded = library.load(str(tmp_path / "lib"))
+    assert_same_library(loaded, lib)
+    assert loaded.members[0].info == {
+        "hidden": list(HIDDEN),
+        "num_actions": NUM_ACTIONS,
+        "budget": [20, 40],
+        "seeds": [0, 1],
+        "source": "runs/a",
+    }
+    obs = random_obs(0)
+    np.testing.assert_array_equal(library.psi(loaded, obs), library.psi(lib, obs))
+
+
+# -- add -----------------------------------------------------------------------------------
+
+
+def test_add_grows_the_policy_axis_and_round_trips(tmp_path):
+    lib = tiny_library()
+    second = make_member(1, [[1, 1]], budget=[10, 40], seeds=[0, 1], source="runs/b")
+    grown = library.add(lib, second)
+    assert len(lib.members) == 1  # the original is unchanged
+    assert len(grown.members) == 2 and grown.num_seeds == 2
+    np.testing.assert_array_equal(grown.policies, [[1, 0], [0, 1], [1, 1]])
+
+    obs = random_obs(1)
+    psi = np.asarray(library.psi(grown, obs))
+    assert psi.shape == (2, obs.shape[0], 3, NUM_ACTIONS, 2)  # [S, B, P, A, D]
+    expected = np.concatenate([member_psi(m, obs) for m in (lib.members[0], second)], axis=-3)
+    np.testing.assert_allclose(psi, expected, rtol=1e-6, atol=1e-6)
+    # The two seeds are different networks.
+    assert not np.allclose(psi[0], psi[1])
+
+    # Adding a library is the same as adding its members.
+    grown_by_library = library.add(lib, library.create(second, lib.env))
+    np.testing.assert_array_equal(library.psi(grown_by_library, obs), psi)
+
+    library.save(str(tmp_path / "grown"), grown)
+    loaded = library.load(str(tmp_path / "grown"))
+    assert_same_library(loaded, grown)
+    np.testing.assert_array_equal(library.psi(loaded, obs), psi)
+
+
+@pytest.mark.parametrize(
+    "policies, num_seeds, match",
+    [
+        ([[1, 0, 0]], 2, "3 features"),
+        ([[1, 0, 0], [0, 0, 1]], 2, "3 features"),
+        ([[1, 1]], 3, "3 seeds"),
+        ([[1, 1]], 1, "1 seeds"),
+    ],
+)
+def test_add_rejects_a_member_of_another_shape(policies, num_seeds, match):
+    lib = tiny_library()
+    other = make_member(2, policies, num_seeds=num_seeds)
+    with pytest.raises(LibraryError, match=match):
+        library.add(lib, other)
+    with pytest.raises(LibraryError, match=match):
+        library.add(lib, library.create(other, lib.env))
+
+
+def test_add_rejects_a_library_over_other_features():
+    lib = tiny_library()
+    other = library.create(make_member(3, [[1, 1]]), lib.env, feature="phi_tilde")
+    with pytest.raises(LibraryError, match="feature"):
+        library.add(lib, other)
+
+
+# -- evaluate ------------------------------------------------------------------------------
+
+
+def test_evaluate_shape_and_gpi_over_duplicates_is_unchanged():
+    lib = library.add(tiny_library(), make_member(1, [[1, 1]]))
+    tasks = [[1.0, -1.0], [1.0, 0.0], [-1.0, 1.0]]
+    key = jax.random.key(7)
+    returns = library.evaluate(lib, tasks, key, num_episodes=4)
+    assert returns.shape == (2, 3, 4)  # [S, K, N]
+    assert np.all(np.isfinite(returns))
+    # Rewards are phi . w with one-hot pickups and entries of w in {-1, 0, 1}.
+    np.testing.assert_array_equal(returns, np.round(returns))
+    # GPI's max over a policy set and its copy is the max over the set.
+    doubled = library.add(lib, lib)
+    assert doubled.policies.shape == (6, 2)
+    np.testing.assert_array_equal(library.evaluate(doubled, tasks, key, num_episodes=4), returns)
+
+
+@pytest.mark.parametrize("tasks", [[1.0, 0.0, 0.0], [1.0], [[1.0, 0.0, 1.0]], [[[1.0, 0.0]]]])
+def test_evaluate_rejects_a_task_of_the_wrong_length(tasks):
+    with pytest.raises(LibraryError, match="length 2"):
+        library.evaluate(tiny_library(), tasks, jax.random.key(0), num_episodes=1)
+
+
+def test_check_tasks_accepts_one_w_or_a_matrix():
+    lib = tiny_library()
+    assert library.check_tasks(lib, [1.0, -1.0]).shape == (1, 2)
+    assert library.check_tasks(lib, np.eye(2)).shape == (2, 2)
+
+
+# -- load errors and atomic saves -------------------------------------------------------------
+
+
+def test_load_missing_library_says_not_found(tmp_path):
+    with pytest.raises(LibraryError, match="not found"):
+        library.load(str(tmp_path / "nowhere"))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(LibraryError, match="not found"):
+        library.load(str(tmp_path / "empty"))
+
+
+def _largest_file(directory):
+    files = [os.path.join(r, f) for r, _, names in os.walk(directory) for f in names]
+    return max(files, key=os.path.getsize)
+
+
+def _truncate(path):
+    with open(path, "rb") as f:
+        data = f.read()
+    with open(path, "wb") as f:
+        f.write(data[: len(data) // 2])
+
+
+def _garbage(path):
+    with open(path, "wb") as f:
+        f.write(b"\x00not a checkpoint\xff" * 16)
+
+
+def _edit_metadata(path, edit):
+    with open(path) as f:
+        meta = json.load(f)
+    edit(meta)
+    with open(path, "w") as f:
+        json.dump(meta, f)
+
+
+CORRUPTIONS = {
+    "truncated metadata.json": lambda root: _truncate(os.path.join(root, "metadata.json")),
+    "garbage metadata.json": lambda root: _garbage(os.path.join(root, "metadata.json")),
+    "metadata without members": lambda root: _edit_metadata(
+        os.path.join(root, "metadata.json"), lambda m: m.pop("members")
+    ),
+    "metadata with a bad env": lambda root: _edit_metadata(
+        os.path.join(root, "metadata.json"), lambda m: m["env"].update(w=[1.0, 2.0, 3.0])
+    ),
+    "garbage over the member's array data": lambda root: _garbage(
+        _largest_file(os.path.join(root, "members", "0"))
+    ),
+    "truncated member array data": lambda root: _truncate(
+        _largest_file(os.path.join(root, "members", "0"))
+    ),
+    "garbage over the member's _METADATA": lambda root: _garbage(
+        os.path.join(root, "members", "0", "_METADATA")
+    ),
+    "member directory deleted": lambda root: shutil.rmtree(os.path.join(root, "members", "0")),
+}
+
+
+@pytest.mark.parametrize("corruption", list(CORRUPTIONS))
+def test_load_corrupt_library_says_corrupt(tmp_path, corruption):
+    root = str(tmp_path / "lib")
+    library.save(root, tiny_library())
+    CORRUPTIONS[corruption](root)
+    with pytest.raises(LibraryError, match="corrupt"):
+        library.load(root)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("num_seeds", 3),  # the checkpoint holds 2 seeds
+        ("policies", [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]),  # the network has P = 2
+        ("hidden", [8, 32]),  # the torso is (8, 16)
+    ],
+)
+def test_load_metadata_disagreeing_with_the_checkpoint_says_corrupt(tmp_path, field, value):
+    root = str(tmp_path / "lib")
+    library.save(root, tiny_library())
+
+    def edit(meta):
+        if field == "num_seeds":
+            meta["num_seeds"] = value
+        else:
+            meta["members"][0][field] = value
+
+    _edit_metadata(os.path.join(root, "metadata.json"), edit)
+    with pytest.raises(LibraryError, match="corrupt"):
+        library.load(root)
+
+
+def test_save_over_an_existing_library_replaces_it_and_leaves_no_temporaries(tmp_path):
+    root = str(tmp_path / "lib")
+    small = tiny_library()
+    library.save(root, small)
+    grown = library.add(small, make_member(1, [[1, 1]]))
+    library.save(root, grown)
+    assert sorted(os.listdir(tmp_path)) == ["lib"]
+    assert_same_library(library.load(root), grown)
+    # Replacing with a smaller library leaves none of the bigger one's members behind.
+    library.save(root, small)
+    assert sorted(os.listdir(tmp_path)) == ["lib"]
+    assert sorted(os.listdir(os.path.join(root, "members"))) == ["0"]
+    assert_same_library(library.load(root), small)
+
+
+def test_a_failed_save_keeps_the_old_library_and_cleans_up(tmp_path, monkeypatch):
+    root = str(tmp_path / "lib")
+    small = tiny_library()
+    library.save(root, small)
+
+    def failing_dump(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(library, "json", types.SimpleNamespace(dump=failing_dump, load=json.load))
+    with pytest.raises(OSError, match="disk full"):
+        library.save(root, library.add(small, make_member(1, [[1, 1]])))
+    monkeypatch.undo()
+    assert sorted(os.listdir(tmp_path)) == ["lib"]
+    assert_same_library(library.load(root), small)
+    # A first save that fails leaves nothing at all.
+    monkeypatch.setattr(library, "json", types.SimpleNamespace(dump=failing_dump, load=json.load))
+    with pytest.raises(OSError):
+        library.save(str(tmp_path / "other"), small)
+    monkeypatch.undo()
+    assert sorted(os.listdir(tmp_path)) == ["lib"]
