@@ -34,6 +34,11 @@ def get_config() -> ml_collections.ConfigDict:
     c.omega.hold_steps = 1  # primitive steps a chosen w is held (1: the reference)
     c.omega.until_pickup = False  # also end the held w when an object is collected
 
+    c.regress_w = ml_collections.ConfigDict()
+    c.regress_w.library = "runs/sf_12/library"  # agent "regress_w": the SF library for GPI
+    c.regress_w.estimator = "online"  # "online" (Adam) or "closed_form" (ridge least squares)
+    c.regress_w.features = ""  # "" for the true phi, else a phi_learning run's model directory
+
     c.gpi_eval = ml_collections.ConfigDict()
     c.gpi_eval.libraries = ("Pi12=runs/sf_12/library",)  # job "gpi_eval": name=path pairs
     c.gpi_eval.num_episodes = 1000  # GPI episodes per task and seed (SPEC section 4.3)

@@ -119,6 +119,7 @@ def main(argv):
     try:
         settings = config_lib.validate(config, tuple(train.AGENTS))
         parallel.seed_mesh(settings.num_seeds, settings.num_devices)
+        train.AGENTS[settings.agent](settings)  # e.g. omega loads its SF library here
     except (config_lib.ConfigError, ValueError) as error:
         fail(str(error))
     data = resolved(config)

@@ -71,6 +71,9 @@ class Settings:
     omega_library: str
     omega_hold_steps: int
     omega_until_pickup: bool
+    regress_w_library: str
+    regress_w_estimator: str
+    regress_w_features: str
     num_envs: int
     epsilon: float
     unroll_length: int
@@ -147,6 +150,13 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         f"a non-empty tuple of task vectors, each of length env.num_types={env.num_types}",
     )
     policies = tuple(tuple(float(x) for x in w) for w in policies)
+    estimator = c.regress_w.estimator
+    _check(
+        "regress_w.estimator",
+        estimator,
+        estimator in ("online", "closed_form"),
+        "'online' or 'closed_form'",
+    )
     num_envs = _int(c, "actor.num_envs", 1)
     epsilon = _float(c, "actor.epsilon", 0.0, 1.0)
     unroll = _int(c, "learner.unroll_length", 1)
@@ -197,6 +207,9 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         omega_library=str(c.omega.library),
         omega_hold_steps=_int(c, "omega.hold_steps", 1),
         omega_until_pickup=bool(c.omega.until_pickup),
+        regress_w_library=str(c.regress_w.library),
+        regress_w_estimator=estimator,
+        regress_w_features=str(c.regress_w.features),
         num_envs=num_envs,
         epsilon=epsilon,
         unroll_length=unroll,

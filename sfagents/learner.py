@@ -94,11 +94,15 @@ def update(
         batch = replay.sample(buffer, key, cfg.replay_batch_size)
     target = state.target_params if cfg.target_period > 0 else state.params
     target = jax.lax.stop_gradient(target)
-    (loss, metrics), grads = jax.value_and_grad(agent.loss, has_aux=True)(
-        state.params, target, batch
-    )
-    updates, opt_state = opt.update(grads, state.opt_state, state.params)
-    params = optax.apply_updates(state.params, updates)
+    if agent.fit is not None:  # not gradient-trained: the agent updates its own params
+        params, opt_state = agent.fit(state.params, batch), state.opt_state
+        loss, metrics = agent.loss(params, target, batch)
+    else:
+        (loss, metrics), grads = jax.value_and_grad(agent.loss, has_aux=True)(
+            state.params, target, batch
+        )
+        updates, opt_state = opt.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
     if cfg.replay_capacity > 0:  # no step until the buffer holds enough
         ready = buffer.size >= cfg.replay_min_size
         params, opt_state = jax.tree.map(

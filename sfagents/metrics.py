@@ -61,5 +61,3 @@ def write_rows(path: str, rows: Sequence[dict]) -> None:
 def append_row(path: str, row: dict) -> None:
     with open(path, "a") as f:
         f.write(json.dumps(row, sort_keys=True) + "\n")
-        f.flush()
-        os.fsync(f.fileno())

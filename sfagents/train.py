@@ -24,23 +24,28 @@ import numpy as np
 import tqdm
 
 from sfagents import actor, checkpointing, learner, library, metrics, parallel
-from sfagents.agents import dqn, omega, sf
+from sfagents.agents import dqn, omega, regress_w, sf
 from sfagents.config import Settings
 from sfagents.types import Agent, PyTree
 
 EMA_DECAY = 0.995  # SPEC section 3: the reference's smoothing of evaluation returns
 
 
-def make_omega(s: Settings) -> Agent:
-    """omega over the SF library at `s.omega_library` (one member: one SF network)."""
-    lib = library.load(s.omega_library)
-    if len(lib.members) != 1 or lib.num_features != s.env.num_types:
+def single_network(path: str, field: str, num_features: int) -> library.Member:
+    """The one SF network of the library at `path` (agents built on a library use one)."""
+    lib = library.load(path)
+    if len(lib.members) != 1 or lib.num_features != num_features:
         raise library.LibraryError(
-            f"config.omega.library={s.omega_library!r} is invalid: allowed a library of one SF "
-            f"network over {s.env.num_types} features (it has {len(lib.members)} members over "
+            f"config.{field}={path!r} is invalid: allowed a library of one SF network over "
+            f"{num_features} features (it has {len(lib.members)} members over "
             f"{lib.num_features})"
         )
-    member = lib.members[0]
+    return lib.members[0]
+
+
+def make_omega(s: Settings) -> Agent:
+    """omega over the SF library at `s.omega_library`."""
+    member = single_network(s.omega_library, "omega.library", s.env.num_types)
     return omega.make(
         s.env.obs_shape,
         member.params,
@@ -53,10 +58,28 @@ def make_omega(s: Settings) -> Agent:
     )
 
 
+def make_regress_w(s: Settings) -> Agent:
+    """Task inference over the SF library at `s.regress_w_library` (true phi for now)."""
+    if s.regress_w_features:
+        raise ValueError(
+            f"config.regress_w.features={s.regress_w_features!r} is invalid: learned features "
+            "are not available yet; allowed ''"
+        )
+    member = single_network(s.regress_w_library, "regress_w.library", s.env.num_types)
+    return regress_w.make(
+        s.env.obs_shape,
+        member.params,
+        member.policies,
+        member.info["hidden"],
+        estimator=s.regress_w_estimator,
+    )
+
+
 # Agent name -> constructor from settings. One explicit table; no importlib.
 AGENTS: dict[str, Callable[[Settings], Agent]] = {
     "dqn": lambda s: dqn.make(s.env.obs_shape, hidden=s.hidden, gamma=s.discount),
     "omega": make_omega,
+    "regress_w": make_regress_w,
     "sf": lambda s: sf.make(
         s.env.obs_shape, s.policies, s.env.w, hidden=s.hidden, gamma=s.discount
     ),
@@ -165,10 +188,10 @@ class Trainer:
             )
             batch = jax.tree.map(lambda x: x.reshape(T * E, *x.shape[2:]), transitions)
             learner_state, m = learner.update(agent, s.learner, learner_state, batch, key_update)
-            return (learner_state, actor_state), (m["loss"], stats)
+            return (learner_state, actor_state), (m, stats)
 
         clock = env_steps + T * jnp.arange(U, dtype=jnp.int32)
-        (learner_state, actor_state), (losses, stats) = jax.lax.scan(
+        (learner_state, actor_state), (learned, stats) = jax.lax.scan(
             iteration, (seed.learner, seed.actor), (jax.random.split(key_train, U), clock)
         )
         key_eval, key_extra = jax.random.split(key_eval)
@@ -183,7 +206,7 @@ class Trainer:
         ema = ema_update(seed.ema, returns)
         episodes = jnp.sum(stats.episodes)
         row = {
-            "loss": jnp.mean(losses),
+            **{name: jnp.mean(values) for name, values in learned.items()},  # loss and the agent's
             "eval_return": jnp.mean(returns),
             "eval_return_ema": ema,
             "train_return": jnp.sum(stats.return_sum) / jnp.maximum(episodes, 1),

@@ -57,6 +57,9 @@ class Agent(NamedTuple):
         metrics dict of scalars). Minimised by the learner with optax; a
         top-level "frozen" entry of the params (e.g. a loaded SF library) is
         left unchanged.
+      fit: optional (params, batch) -> params; an estimator that is not
+        gradient-trained (e.g. closed-form least squares) updates its params
+        with it, and the learner then skips the optimiser.
     """
 
     init_params: Callable[..., Params]
@@ -66,3 +69,4 @@ class Agent(NamedTuple):
     act_greedy: Callable[..., tuple[jax.Array, PyTree]]
     observe: Callable[..., PyTree]
     loss: Callable[..., tuple[jax.Array, dict]]
+    fit: Callable[..., Params] | None = None

@@ -1,0 +1,102 @@
+"""Task inference as an agent (paper Fig. 5A's regressed-w curve, Fig. 5B; SPEC section 2).
+
+A loaded SF library is held fixed ("frozen" params); what learns is the task
+vector w_hat, from (phi, r) pairs. Behaviour: GPI under a fresh
+w ~ Uniform[-1, 1]^D drawn for every environment at every step. Evaluation:
+GPI with the current estimate. Estimators (`task_inference.py`): "online",
+Adam on sum (w_hat . phi - r)^2, or "closed_form", ridge least squares from
+running statistics. `features` replaces the environment's phi by a learned
+phi_tilde(s, a) (feature learning, paper Exp. 10).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sfagents import gpi, learner, networks, task_inference
+from sfagents.types import Agent, Transition
+
+ESTIMATORS = ("online", "closed_form")
+
+
+def make(
+    obs_shape,
+    library_params,
+    library_policies,
+    library_hidden,
+    estimator: str = "online",
+    features: Callable | None = None,
+    feature_params=None,
+    num_actions: int = 4,
+) -> Agent:
+    """Builds the estimator over one SF network (params [S_lib, ...]).
+
+    Args:
+      features: optional (feature_params, obs [B, ...], action [B]) -> phi [B, D]
+        used in place of the transition's phi; `feature_params` [S_lib, ...].
+    """
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator={estimator!r} is invalid: allowed {list(ESTIMATORS)}")
+    policies = np.asarray(library_policies, np.float32)
+    num_features = policies.shape[1]
+    sf_net = networks.SFNetwork(policies.shape[0], num_actions, num_features, tuple(library_hidden))
+    frozen = {"psi": library_params}
+    if features is not None:
+        frozen["phi"] = feature_params
+    frozen = jax.tree.map(jnp.asarray, frozen)
+    library_seeds = jax.tree.leaves(library_params)[0].shape[0]
+
+    def init_params(key, index=0):
+        mine = jax.tree.map(lambda x: x[index % library_seeds], frozen)
+        if estimator == "online":
+            w = {"w": task_inference.init_online(key, num_features)}
+        else:
+            w = {"stats": task_inference.init_statistics(num_features)}
+        return {**w, learner.FROZEN: mine}
+
+    def w_hat(params):
+        if estimator == "online":
+            return params["w"]
+        return task_inference.solve(task_inference.Statistics(*params["stats"]))
+
+    def psi(params, obs):
+        return sf_net.apply(params[learner.FROZEN]["psi"], obs)
+
+    def act(params, extra, obs, key, epsilon):
+        w = jax.random.uniform(key, (obs.shape[0], num_features), minval=-1.0, maxval=1.0)
+        return gpi.gpi_action(psi(params, obs), w), extra, ()
+
+    def act_greedy(params, extra, obs):
+        return gpi.gpi_action(psi(params, obs), w_hat(params)), extra
+
+    def phi_of(params, batch: Transition):
+        if features is None:
+            return batch.phi_t
+        return features(params[learner.FROZEN]["phi"], batch.obs_tm1, batch.action_tm1)
+
+    def loss(params, target_params, batch: Transition):
+        phi = jax.lax.stop_gradient(phi_of(params, batch))
+        w = w_hat(params)
+        return task_inference.regression_loss(w, phi, batch.reward_t), {
+            f"w_hat_{k}": w[k] for k in range(num_features)
+        }
+
+    def fit(params, batch: Transition):
+        stats = task_inference.Statistics(*params["stats"])
+        stats = task_inference.accumulate(stats, phi_of(params, batch), batch.reward_t)
+        return {**params, "stats": stats}
+
+    return Agent(
+        init_params=init_params,
+        init_extra=lambda key, num_envs: (),
+        begin_episode=lambda key, extra: extra,
+        act=act,
+        act_greedy=act_greedy,
+        observe=lambda extra, phi: extra,
+        loss=loss,
+        fit=fit if estimator == "closed_form" else None,
+    )
