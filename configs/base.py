@@ -68,6 +68,7 @@ def get_config() -> ml_collections.ConfigDict:
     c.train.eval_every_episodes = 200  # training episodes between evaluation points
     c.train.eval_episodes = 10  # greedy evaluation episodes per point and seed
     c.train.eval_episode_length = 50  # steps of an evaluation episode (SPEC section 3)
+    c.train.final_eval_episodes = 1000  # greedy episodes per seed scored once at the end
 
     c.checkpoint = ml_collections.ConfigDict()
     c.checkpoint.every_evals = 10  # evaluation points between checkpoints

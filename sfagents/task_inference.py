@@ -31,7 +31,10 @@ def regression_loss(w: jax.Array, phi: jax.Array, r: jax.Array) -> jax.Array:
 
 
 class Statistics(NamedTuple):
-    """Sufficient statistics of least squares: phi_phi [D, D] = sum phi phi^T; phi_r [D] = sum phi r."""
+    """Sufficient statistics of least squares.
+
+    Attributes: phi_phi [D, D] = sum phi phi^T; phi_r [D] = sum phi r.
+    """
 
     phi_phi: jax.Array
     phi_r: jax.Array

@@ -194,15 +194,7 @@ class Trainer:
         (learner_state, actor_state), (learned, stats) = jax.lax.scan(
             iteration, (seed.learner, seed.actor), (jax.random.split(key_train, U), clock)
         )
-        key_eval, key_extra = jax.random.split(key_eval)
-        returns = actor.evaluate(
-            lambda obs, extra: agent.act_greedy(learner_state.params, extra, obs),
-            s.eval_env,
-            key_eval,
-            s.eval_episodes,
-            policy_state=agent.init_extra(key_extra, s.eval_episodes),
-            observe=agent.observe,
-        )
+        returns = self._evaluate(learner_state.params, key_eval, s.eval_episodes)
         ema = ema_update(seed.ema, returns)
         episodes = jnp.sum(stats.episodes)
         row = {
@@ -212,6 +204,31 @@ class Trainer:
             "train_return": jnp.sum(stats.return_sum) / jnp.maximum(episodes, 1),
         }
         return SeedState(learner=learner_state, actor=actor_state, key=key, ema=ema), row
+
+    def _evaluate(self, params, key: jax.Array, num_episodes: int) -> jax.Array:
+        """Greedy episodes of one seed's agent on fresh environments: returns [num_episodes]."""
+        agent = self.agent
+        key_eval, key_extra = jax.random.split(key)
+        return actor.evaluate(
+            lambda obs, extra: agent.act_greedy(params, extra, obs),
+            self.settings.eval_env,
+            key_eval,
+            num_episodes,
+            policy_state=agent.init_extra(key_extra, num_episodes),
+            observe=agent.observe,
+        )
+
+    def final_evaluation(self, state: TrainState) -> np.ndarray:
+        """`final_eval_episodes` greedy episodes per seed with the final parameters: [S, N].
+
+        Keyed by the run's seed alone, so a resumed run scores exactly the same.
+        """
+        s = self.settings
+        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(s.seed + 10**6), i))(
+            jnp.arange(s.num_seeds)
+        )
+        fn = jax.jit(jax.vmap(lambda p, k: self._evaluate(p, k, s.final_eval_episodes)))
+        return np.asarray(fn(state.seeds.learner.params, keys))
 
     def _chunk_fn(self, state: TrainState):
         self.num_traces += 1  # runs at trace time only: counts compilations
@@ -296,7 +313,13 @@ def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
         ckpt.close()
     rows = metrics.read_rows(rows_path)
     final = rows[-1]
+    final_returns = trainer.final_evaluation(state).mean(axis=-1)  # per seed
     results = {
+        "final_eval": {
+            **metrics.mean_sem(final_returns),
+            "per_seed": final_returns.tolist(),
+            "episodes_per_seed": s.final_eval_episodes,
+        },
         "final_eval_return": final["eval_return"],
         "final_eval_return_ema": final["eval_return_ema"],
         "final": metrics.mean_sem(final["eval_return"]),
