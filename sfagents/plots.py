@@ -72,9 +72,10 @@ def learning_curves(
         x, mean, sem = (np.asarray(v, float) for v in (x, mean, sem))
         (line,) = ax.plot(x, mean, label=name)
         ax.fill_between(x, mean - sem, mean + sem, color=line.get_color(), alpha=0.2)
-    for name, (mean, sem) in (hlines or {}).items():
-        line = ax.axhline(mean, linestyle="--", label=name, color=None)
-        ax.axhspan(mean - sem, mean + sem, color=line.get_color(), alpha=0.1)
+    for i, (name, (mean, sem)) in enumerate((hlines or {}).items()):
+        color = f"C{len(curves) + i}"
+        ax.axhline(mean, linestyle="--", label=name, color=color)
+        ax.axhspan(mean - sem, mean + sem, color=color, alpha=0.1)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("average sum of rewards")
     ax.set_title(title)
