@@ -22,7 +22,8 @@ import time
 
 from absl import app, flags
 
-_PART = flags.DEFINE_enum("part", "c", ["a", "b", "c", "worker"], "What to measure.")
+_PART = flags.DEFINE_enum("part", "c", ["a", "b", "c", "sf", "worker"], "What to measure.")
+_AGENT_CONFIG = flags.DEFINE_string("agent_config", "dqn_w3", "worker chunk: dqn_w3 or sf_12.")
 _REPEATS = flags.DEFINE_integer("repeats", 3, "Timed repeats (median reported).")
 _DEVICES = flags.DEFINE_integer("devices", 2, "worker: CPU devices.")
 _WHAT = flags.DEFINE_string("what", "chunk", "worker: chunk | learner | matmul.")
@@ -69,7 +70,7 @@ def _median_time(fn, repeats: int) -> tuple[float, float, float]:
 def worker() -> dict:
     import jax
 
-    from configs import dqn_w3
+    from configs import dqn_w3, sf_library
     from sfagents import config, learner, parallel, train
 
     if _WHAT.value == "matmul":  # fp32 matmul peak: one large square product
@@ -79,7 +80,10 @@ def worker() -> dict:
         med, lo, hi = _median_time(lambda: f(a).block_until_ready(), _REPEATS.value)
         return {"gflops": 4 * n**3 / med / 1e9, "min_s": lo, "max_s": hi}
 
-    c = dqn_w3.get_config()
+    if _AGENT_CONFIG.value == "sf_12":
+        c = sf_library.get_config("policies=12")
+    else:
+        c = dqn_w3.get_config()
     c.num_seeds = _SEEDS.value
     s = config.validate(c, tuple(train.AGENTS))
     mesh = parallel.seed_mesh(s.num_seeds, _DEVICES.value)
@@ -204,12 +208,22 @@ def part_c() -> None:
     )
 
 
+def part_sf() -> None:
+    """SF training (Pi12, 10 seeds, reference protocol) beside Q-learning, same machine."""
+    for name in ("sf_12", "dqn_w3"):
+        r = _spawn(2, "chunk", seeds=10, agent_config=name)
+        print(
+            f"  {name}, 10 seeds, 2 devices: {r['transitions_per_s']:,.0f} transitions/s "
+            f"(min-max chunk {r['min_s']:.2f}-{r['max_s']:.2f} s)"
+        )
+
+
 def main(argv):
     del argv
     if _PART.value == "worker":
         print(json.dumps(worker()))
     else:
-        {"a": part_a, "b": part_b, "c": part_c}[_PART.value]()
+        {"a": part_a, "b": part_b, "c": part_c, "sf": part_sf}[_PART.value]()
 
 
 if __name__ == "__main__":
