@@ -10,7 +10,8 @@ out-of-range value) exits with status 2 and one line, and writes nothing.
 
 JAX gets as many CPU devices as this machine has cores (so seeds shard over
 them) unless XLA_FLAGS already sets a device count or --cpu_devices says
-otherwise.
+otherwise. Compiled programs are cached in ~/.cache/sfagents/jax
+(JAX_COMPILATION_CACHE_DIR overrides it; set it empty to turn the cache off).
 """
 
 from __future__ import annotations
@@ -32,6 +33,13 @@ def _set_cpu_devices(argv: list[str]) -> None:
 
 
 _set_cpu_devices(sys.argv)
+# Compiled programs are kept across runs (a resumed or repeated run starts in seconds);
+# JAX_COMPILATION_CACHE_DIR= (empty) turns it off.
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "sfagents", "jax")
+)
+if not os.environ["JAX_COMPILATION_CACHE_DIR"]:
+    del os.environ["JAX_COMPILATION_CACHE_DIR"]
 
 from absl import app, flags, logging  # noqa: E402
 from ml_collections import config_flags  # noqa: E402
