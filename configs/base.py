@@ -27,6 +27,7 @@ def get_config() -> ml_collections.ConfigDict:
 
     c.sf = ml_collections.ConfigDict()
     c.sf.policies = ((1.0, 0.0), (0.0, 1.0))  # agent "sf": the policy set, one w_p per row
+    c.sf.features = ""  # "" for the true phi, else a learned phi_tilde model directory
     # agent "sf" evaluates GPI over its policies on env.w (Fig. 5A's zero-shot line)
 
     c.omega = ml_collections.ConfigDict()
@@ -38,6 +39,14 @@ def get_config() -> ml_collections.ConfigDict:
     c.regress_w.library = "runs/sf_12/library"  # agent "regress_w": the SF library for GPI
     c.regress_w.estimator = "online"  # "online" (Adam) or "closed_form" (ridge least squares)
     c.regress_w.features = ""  # "" for the true phi, else a phi_learning run's model directory
+
+    c.phi_learning = ml_collections.ConfigDict()
+    c.phi_learning.dim = 2  # job "phi_learning": c, the learned feature dimension
+    c.phi_learning.iterations = 2000  # feature-regression iterations (SPEC section 2)
+    c.phi_learning.fill_iterations = 500  # iterations that add data to the buffer
+    c.phi_learning.sf_episodes = 20_000  # SF training episodes over phi_tilde (policies eye(c))
+    c.phi_learning.regress_episodes = 100  # Fig. 5B: training episodes of the w regression
+    c.phi_learning.regress_eval_episodes = 100  # Fig. 5B: evaluation episodes after each
 
     c.gpi_eval = ml_collections.ConfigDict()
     c.gpi_eval.libraries = ("Pi12=runs/sf_12/library",)  # job "gpi_eval": name=path pairs

@@ -122,8 +122,10 @@ def main(argv):
         fail("--workdir is required: the run directory to create or resume")
     if config.job == "gpi_eval":
         return run_gpi_eval(config, workdir)
+    if config.job == "phi_learning":
+        return run_phi_learning(config, workdir)
     if config.job != "train":
-        fail(f"config.job={config.job!r} is invalid: allowed 'train' or 'gpi_eval'")
+        fail(f"config.job={config.job!r} is invalid: allowed 'train', 'gpi_eval', 'phi_learning'")
     try:
         settings = config_lib.validate(config, tuple(train.AGENTS))
         parallel.seed_mesh(settings.num_seeds, settings.num_devices)
@@ -154,6 +156,45 @@ def main(argv):
         results = train.run(settings, workdir, progress=_PROGRESS.value)
     except train.RunError as error:
         fail(str(error))
+    except train.Stop as stop:
+        print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
+        return 128 + stop.signum
+    print(json.dumps(results, indent=2, sort_keys=True))
+    return 0
+
+
+def run_phi_learning(config, workdir: str) -> int:
+    """The learned-features pipeline (configs/phi_learning.py): three resumable stages."""
+    from sfagents import config as config_lib
+    from sfagents import metrics, phi_learning, train
+
+    dim = config.phi_learning.dim
+    if not isinstance(dim, int) or dim < 1:
+        fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
+    try:
+        for stage in phi_learning.stage_configs(config, workdir):
+            if stage.agent == "sf":  # the regress_w stage needs files made by earlier stages
+                config_lib.validate(stage, tuple(train.AGENTS))
+    except config_lib.ConfigError as error:
+        fail(str(error))
+    config_path = os.path.join(workdir, "config.json")
+    data = resolved(config)
+    if os.path.exists(config_path) and not _RESTART.value:
+        with open(config_path) as f:
+            diff = config_diff(json.load(f), data)
+        if diff:
+            fail(
+                f"{workdir} holds a run with a different config: {', '.join(diff)}; "
+                "pass --restart to discard it and start over"
+            )
+    if _RESTART.value and os.path.isdir(workdir):
+        import shutil
+
+        shutil.rmtree(workdir)
+    os.makedirs(workdir, exist_ok=True)
+    metrics.write_json(config_path, data)
+    try:
+        results = phi_learning.run(config, workdir, progress=_PROGRESS.value)
     except train.Stop as stop:
         print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
         return 128 + stop.signum

@@ -68,6 +68,7 @@ class Settings:
     eval_env: EnvParams
     hidden: tuple[int, ...]
     policies: tuple[tuple[float, ...], ...]
+    sf_features: str
     omega_library: str
     omega_hold_steps: int
     omega_until_pickup: bool
@@ -142,13 +143,16 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         "a non-empty tuple of positive ints",
     )
     policies = c.sf.policies
+    features = str(c.sf.features)
+    ok = isinstance(policies, tuple | list) and len(policies) > 0
+    ok = ok and all(isinstance(w, tuple | list) for w in policies)
+    dim = (len(policies[0]) if features else env.num_types) if ok else 0
     _check(
         "sf.policies",
         policies,
-        isinstance(policies, tuple | list)
-        and len(policies) > 0
-        and all(isinstance(w, tuple | list) and len(w) == env.num_types for w in policies),
-        f"a non-empty tuple of task vectors, each of length env.num_types={env.num_types}",
+        ok and dim > 0 and all(len(w) == dim for w in policies),
+        "a non-empty tuple of task vectors of one length: env.num_types="
+        f"{env.num_types} for the true phi, the learned dimension with sf.features",
     )
     policies = tuple(tuple(float(x) for x in w) for w in policies)
     estimator = c.regress_w.estimator
@@ -205,6 +209,7 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         eval_env=eval_env,
         hidden=hidden,
         policies=policies,
+        sf_features=features,
         omega_library=str(c.omega.library),
         omega_hold_steps=_int(c, "omega.hold_steps", 1),
         omega_until_pickup=bool(c.omega.until_pickup),

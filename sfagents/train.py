@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import tqdm
 
-from sfagents import actor, checkpointing, learner, library, metrics, parallel
+from sfagents import actor, checkpointing, feature_learning, learner, library, metrics, parallel
 from sfagents.agents import dqn, omega, regress_w, sf
 from sfagents.config import Settings
 from sfagents.types import Agent, PyTree
@@ -58,20 +58,30 @@ def make_omega(s: Settings) -> Agent:
     )
 
 
+def make_sf(s: Settings) -> Agent:
+    """SFs of the true phi, or of a learned phi_tilde (`sf.features`). GPI is evaluated on
+    env.w when it has the features' dimension, else on the first policy's w."""
+    features = feature_learning.load_model(s.sf_features) if s.sf_features else None
+    eval_w = s.env.w if len(s.env.w) == len(s.policies[0]) else s.policies[0]
+    return sf.make(
+        s.env.obs_shape, s.policies, eval_w, hidden=s.hidden, gamma=s.discount, features=features
+    )
+
+
 def make_regress_w(s: Settings) -> Agent:
-    """Task inference over the SF library at `s.regress_w_library` (true phi for now)."""
-    if s.regress_w_features:
-        raise ValueError(
-            f"config.regress_w.features={s.regress_w_features!r} is invalid: learned features "
-            "are not available yet; allowed ''"
-        )
-    member = single_network(s.regress_w_library, "regress_w.library", s.env.num_types)
+    """Task inference over the SF library at `s.regress_w_library`, on the true phi or on a
+    learned phi_tilde (`regress_w.features`, the model the library's SFs were learned on)."""
+    model = feature_learning.load_model(s.regress_w_features) if s.regress_w_features else None
+    dim = model.dim if model else s.env.num_types
+    member = single_network(s.regress_w_library, "regress_w.library", dim)
     return regress_w.make(
         s.env.obs_shape,
         member.params,
         member.policies,
         member.info["hidden"],
         estimator=s.regress_w_estimator,
+        features=model,
+        feature_params=model.params if model else None,
     )
 
 
@@ -80,9 +90,7 @@ AGENTS: dict[str, Callable[[Settings], Agent]] = {
     "dqn": lambda s: dqn.make(s.env.obs_shape, hidden=s.hidden, gamma=s.discount),
     "omega": make_omega,
     "regress_w": make_regress_w,
-    "sf": lambda s: sf.make(
-        s.env.obs_shape, s.policies, s.env.w, hidden=s.hidden, gamma=s.discount
-    ),
+    "sf": lambda s: make_sf(s),
 }
 
 
@@ -337,15 +345,17 @@ def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
 
 def export_sf_library(s: Settings, state: TrainState, workdir: str) -> None:
     """Saves a finished SF run's networks as `workdir/library` (SPEC section 4.5)."""
+    params = jax.device_get(state.seeds.learner.params)
     member = library.make_member(
-        jax.device_get(state.seeds.learner.params),
+        params["sf"] if s.sf_features else params,
         s.policies,
         s.hidden,
         budget={"episodes": s.num_episodes, "episode_length": s.env.episode_length},
         seeds=list(range(s.seed, s.seed + s.num_seeds)),
         source=os.path.abspath(workdir),
     )
-    library.save(os.path.join(workdir, "library"), library.create(member, s.env))
+    feature = f"phi_tilde:{os.path.abspath(s.sf_features)}" if s.sf_features else "phi"
+    library.save(os.path.join(workdir, "library"), library.create(member, s.env, feature))
 
 
 FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sfagents import gpi, networks, successor_features
+from sfagents import gpi, learner, networks, successor_features
 from sfagents.agents.dqn import epsilon_greedy
 from sfagents.types import Agent, Transition
 
@@ -27,32 +27,54 @@ def make(
     num_actions: int = 4,
     hidden=(64, 128),
     gamma: float = 0.9,
+    features=None,
 ) -> Agent:
-    """Builds the SF agent for the policy set `policies` [P, D] (one row per w_p)."""
+    """Builds the SF agent for the policy set `policies` [P, D] (one row per w_p).
+
+    Args:
+      features: optional learned features (a `feature_learning.FeatureModel`
+        with params [S_phi, ...]): the SFs are then of phi_tilde(s, a) instead
+        of the environment's phi, and the params are {"sf": ..., "frozen": phi}.
+    """
     W = jnp.asarray(np.asarray(policies, np.float32))
     num_policies, num_features = W.shape
     eval_w = jnp.asarray(eval_w, jnp.float32)
     net = networks.SFNetwork(num_policies, num_actions, num_features, tuple(hidden))
+    if features is not None:
+        phi_seeds = jax.tree.leaves(features.params)[0].shape[0]
 
     def init_params(key, index=0):
-        return net.init(key, jnp.zeros(obs_shape, jnp.float32))
+        params = net.init(key, jnp.zeros(obs_shape, jnp.float32))
+        if features is None:
+            return params
+        phi = jax.tree.map(lambda x: x[index % phi_seeds], features.params)
+        return {"sf": params, learner.FROZEN: phi}
+
+    def sf_params(params):
+        return params if features is None else params["sf"]
+
+    def phi_of(params, batch):
+        if features is None:
+            return batch.phi_t
+        phi = features(params[learner.FROZEN], batch.obs_tm1, batch.action_tm1)
+        return jax.lax.stop_gradient(phi)
 
     def draw(key, num_envs):
         return jax.random.randint(key, (num_envs,), 0, num_policies)
 
     def act(params, p, obs, key, epsilon):
-        q = gpi.own_policy_values(net.apply(params, obs), W, p)
+        q = gpi.own_policy_values(net.apply(sf_params(params), obs), W, p)
         return epsilon_greedy(key, q, epsilon), p, p
 
     def act_greedy(params, p, obs):
-        return gpi.gpi_action(net.apply(params, obs), eval_w), p
+        return gpi.gpi_action(net.apply(sf_params(params), obs), eval_w), p
 
     def loss(params, target_params, batch: Transition):
         p = batch.extra
-        psi_tm1 = gpi.take_policy(net.apply(params, batch.obs_tm1), p)
-        psi_t = gpi.take_policy(net.apply(target_params, batch.obs_t), p)
+        psi_tm1 = gpi.take_policy(net.apply(sf_params(params), batch.obs_tm1), p)
+        psi_t = gpi.take_policy(net.apply(sf_params(target_params), batch.obs_t), p)
         delta = jax.vmap(successor_features.sf_control_td_error, in_axes=(0, 0, 0, 0, 0, None))(
-            psi_tm1, batch.action_tm1, batch.phi_t, psi_t, W[p], gamma
+            psi_tm1, batch.action_tm1, phi_of(params, batch), psi_t, W[p], gamma
         )
         per_example = jax.vmap(successor_features.sf_loss)(delta)
         return jnp.sum(per_example), {"psi_mean": jnp.mean(psi_tm1)}

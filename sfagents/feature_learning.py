@@ -1,0 +1,289 @@
+"""Learning the features: multitask regression of rewards on phi_tilde (paper Exp. 10; SPEC
+section 2, "Feature learning").
+
+phi_tilde(s, a) = sigmoid(MLP(s)[a]) in (0, 1)^c, with the MLP's output
+reshaped to [A, c]. Rewards of k training tasks are regressed jointly,
+r_j ~ phi_tilde(s, a) . W[:, j], with a linear head W [c, k] that starts at
+zero; after every Adam step (lr 3e-3, minibatches of 128 drawn with
+replacement, mean squared error) each column of W is rescaled to unit norm.
+W is discarded afterwards: only phi_tilde is kept.
+
+Data (the reference protocol): a uniform random policy, 100-step episodes, 10
+episodes per iteration; every transition with a pickup is kept, and as many
+no-pickup transitions drawn at random. The buffer is filled during the first
+`fill_iterations` (500) iterations; training starts once 1,000 transitions
+are stored, `steps_per_iteration` (10) Adam steps per iteration, for
+`iterations` (2,000) in all.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from sfagents import networks
+from sfagents.envs import scavenger, wrappers
+from sfagents.envs.scavenger import EnvParams
+
+# The training tasks w1, w2, w5, w4 of the paper, each scaled to unit norm (w3 is held out).
+TRAIN_TASKS = np.array([[1, 0], [0, 1], [1, 1], [-1, 1]], np.float32)
+TRAIN_TASKS = TRAIN_TASKS / np.linalg.norm(TRAIN_TASKS, axis=1, keepdims=True)
+
+
+class Settings(NamedTuple):
+    dim: int = 2  # c, the learned feature dimension
+    hidden: tuple = (64, 128)
+    learning_rate: float = 3e-3
+    batch_size: int = 128
+    iterations: int = 2000
+    fill_iterations: int = 500
+    episodes_per_iteration: int = 10
+    episode_length: int = 100
+    min_size: int = 1000
+    steps_per_iteration: int = 10
+
+
+def model(dim: int, hidden=(64, 128), num_actions: int = scavenger.NUM_ACTIONS) -> networks.MLP:
+    """The MLP behind phi_tilde: obs [..., 11, 11, C] -> [..., A * c] (pre-sigmoid)."""
+    return networks.MLP(hidden=tuple(hidden), num_outputs=num_actions * dim)
+
+
+def phi_tilde(net: networks.MLP, params, obs: jax.Array, action: jax.Array) -> jax.Array:
+    """sigmoid(MLP(s)[a]): obs [B, 11, 11, C], action int [B] -> features [B, c] in (0, 1)."""
+    logits = net.apply(params, obs).reshape(*obs.shape[:-3], scavenger.NUM_ACTIONS, -1)
+    chosen = jnp.take_along_axis(logits, action[..., None, None], axis=-2)[..., 0, :]
+    return jax.nn.sigmoid(chosen)
+
+
+def normalize_columns(head: jax.Array, eps: float = 1e-12) -> jax.Array:
+    """Each column of W [c, k] rescaled to unit L2 norm (a zero column stays zero)."""
+    norm = jnp.linalg.norm(head, axis=0, keepdims=True)
+    return head / jnp.maximum(norm, eps)
+
+
+class Learner(NamedTuple):
+    """Attributes: params (the MLP's), head W [c, k], opt_state (Adam over both)."""
+
+    params: dict
+    head: jax.Array
+    opt_state: optax.OptState
+
+
+def init_learner(net, key, obs_shape, dim: int, num_tasks: int, learning_rate: float) -> Learner:
+    params = net.init(key, jnp.zeros(obs_shape))
+    head = jnp.zeros((dim, num_tasks))
+    return Learner(params, head, optax.adam(learning_rate).init((params, head)))
+
+
+def regression_loss(net, params, head, obs, action, targets) -> jax.Array:
+    """Mean over batch and tasks of (phi_tilde(s, a) . W[:, j] - r_j)^2; targets [B, k]."""
+    return jnp.mean((phi_tilde(net, params, obs, action) @ head - targets) ** 2)
+
+
+def multitask_step(net, learner: Learner, obs, action, targets, learning_rate: float) -> tuple:
+    """One Adam step on (params, W), then W's columns back to unit norm. Returns (learner, loss)."""
+    opt = optax.adam(learning_rate)
+    loss, grads = jax.value_and_grad(
+        lambda pw: regression_loss(net, pw[0], pw[1], obs, action, targets)
+    )((learner.params, learner.head))
+    updates, opt_state = opt.update(grads, learner.opt_state, (learner.params, learner.head))
+    params, head = optax.apply_updates((learner.params, learner.head), updates)
+    return Learner(params, normalize_columns(head), opt_state), loss
+
+
+class Buffer(NamedTuple):
+    """Kept transitions: obs uint8 [N, 11, 11, C], action int32 [N], phi float32 [N, D], size []."""
+
+    obs: jax.Array
+    action: jax.Array
+    phi: jax.Array
+    size: jax.Array
+
+
+def balanced_keep(key: jax.Array, picked: jax.Array) -> jax.Array:
+    """Every pickup, and as many no-pickup transitions chosen uniformly: bool [B]."""
+    n_picked = jnp.sum(picked)
+    scores = jnp.where(picked, jnp.inf, jax.random.uniform(key, picked.shape))
+    rank = jnp.argsort(jnp.argsort(scores))  # 0 for the smallest score
+    return picked | (rank < n_picked)
+
+
+def collect(key: jax.Array, env: EnvParams, num_episodes: int) -> tuple:
+    """One iteration's data: `num_episodes` random-policy episodes, flattened to [T * E]."""
+    key_reset, key_run = jax.random.split(key)
+    state = wrappers.reset(key_reset, env, (num_episodes,))
+    never = jnp.zeros((), bool)
+
+    def one_step(state, key):
+        key_action, key_env = jax.random.split(key)
+        action = jax.random.randint(key_action, (num_episodes,), 0, scavenger.NUM_ACTIONS)
+        next_state, out = wrappers.step(key_env, state, action, env, never)
+        return next_state, (state.obs, action, out.phi)
+
+    _, (obs, action, phi) = jax.lax.scan(
+        one_step, state, jax.random.split(key_run, env.episode_length)
+    )
+    flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
+    return flat(obs), flat(action), flat(phi)
+
+
+def add(buffer: Buffer, key: jax.Array, obs, action, phi) -> Buffer:
+    """Appends the balanced subset of a batch (kept ones in order; the rest dropped)."""
+    keep = balanced_keep(key, jnp.any(phi != 0, axis=-1))
+    capacity = buffer.action.shape[0]
+    slot = buffer.size + jnp.cumsum(keep) - 1
+    slot = jnp.where(keep & (slot < capacity), slot, capacity)  # out of range: dropped
+    write = lambda buf, x: buf.at[slot].set(x.astype(buf.dtype), mode="drop")  # noqa: E731
+    return Buffer(
+        obs=write(buffer.obs, obs),
+        action=write(buffer.action, action),
+        phi=write(buffer.phi, phi),
+        size=jnp.minimum(buffer.size + jnp.sum(keep), capacity),
+    )
+
+
+def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
+    """The whole reference protocol for one seed: returns (params, head, losses [iterations]).
+
+    jit- and vmap-able over keys (seeds).
+    """
+    s = settings
+    env = env or EnvParams(episode_length=s.episode_length)
+    net = model(s.dim, s.hidden)
+    tasks = jnp.asarray(TRAIN_TASKS)
+    per_iteration = 2 * s.episodes_per_iteration * env.num_objects  # at most 2 x pickups
+    capacity = s.fill_iterations * per_iteration
+    key_init, key_loop = jax.random.split(key)
+    learner = init_learner(net, key_init, env.obs_shape, s.dim, len(tasks), s.learning_rate)
+    buffer = Buffer(
+        obs=jnp.zeros((capacity, *env.obs_shape), jnp.uint8),
+        action=jnp.zeros((capacity,), jnp.int32),
+        phi=jnp.zeros((capacity, env.num_types), jnp.float32),
+        size=jnp.zeros((), jnp.int32),
+    )
+
+    def iteration(carry, inputs):
+        learner, buffer = carry
+        i, key = inputs
+        key_collect, key_keep, key_train = jax.random.split(key, 3)
+        buffer = jax.lax.cond(
+            i < s.fill_iterations,
+            lambda b: add(b, key_keep, *collect(key_collect, env, s.episodes_per_iteration)),
+            lambda b: b,
+            buffer,
+        )
+
+        def train_step(learner, key):
+            idx = jax.random.randint(key, (s.batch_size,), 0, jnp.maximum(buffer.size, 1))
+            obs = buffer.obs[idx].astype(jnp.float32)
+            targets = buffer.phi[idx] @ tasks.T
+            return multitask_step(net, learner, obs, buffer.action[idx], targets, s.learning_rate)
+
+        trained, losses = jax.lax.scan(
+            train_step, learner, jax.random.split(key_train, s.steps_per_iteration)
+        )
+        ready = buffer.size >= s.min_size
+        learner = jax.tree.map(lambda a, b: jnp.where(ready, a, b), trained, learner)
+        return (learner, buffer), jnp.where(ready, jnp.mean(losses), jnp.nan)
+
+    keys = jax.random.split(key_loop, s.iterations)
+    (learner, _), losses = jax.lax.scan(
+        iteration, (learner, buffer), (jnp.arange(s.iterations), keys)
+    )
+    return learner.params, learner.head, losses
+
+
+def heldout_regression_error(net, params, key: jax.Array, w, env: EnvParams, episodes: int = 100):
+    """How well phi_tilde explains a task it was not trained on: fresh balanced random-policy
+    data, the least-squares fit of r = phi . w on phi_tilde (paper Exp. 9), and its mean
+    squared error and fraction of unexplained variance on those transitions."""
+    from sfagents import task_inference
+
+    key_data, key_keep = jax.random.split(key)
+    obs, action, phi = collect(key_data, env, episodes)
+    keep = balanced_keep(key_keep, jnp.any(phi != 0, axis=-1))
+    features = phi_tilde(net, params, obs, action) * keep[:, None]
+    r = (phi @ jnp.asarray(w, jnp.float32)) * keep
+    stats = task_inference.accumulate(
+        task_inference.init_statistics(features.shape[1]), features, r
+    )
+    w_tilde = task_inference.solve(stats)
+    n = jnp.sum(keep)
+    mse = jnp.sum((features @ w_tilde - r) ** 2) / n
+    variance = jnp.sum(keep * (r - jnp.sum(r) / n) ** 2) / n
+    return {"mse": mse, "unexplained": mse / variance, "w_tilde": w_tilde}
+
+
+# -- the learned feature model on disk ---------------------------------------------------
+
+
+class FeatureModel(NamedTuple):
+    """A trained phi_tilde: net (the MLP), params with a leading seeds axis [S, ...], dim c."""
+
+    net: networks.MLP
+    params: dict
+    dim: int
+
+    def __call__(self, params, obs, action):
+        """phi_tilde for one seed's params: obs [B, ...], action [B] -> [B, c]."""
+        return phi_tilde(self.net, params, obs, action)
+
+
+def save_model(path: str, params, dim: int, hidden, info: dict | None = None) -> None:
+    """Writes the phi_tilde parameters [S, ...] (orbax) and metadata.json under `path`."""
+    import json
+    import os
+    import shutil
+    import tempfile
+
+    import orbax.checkpoint as ocp
+
+    path = os.path.abspath(path)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix=".phi_model-", dir=os.path.dirname(path))
+    try:
+        checkpointer = ocp.StandardCheckpointer()
+        checkpointer.save(os.path.join(tmp, "params"), jax.device_get(params))
+        checkpointer.wait_until_finished()
+        checkpointer.close()
+        num_seeds = jax.tree.leaves(params)[0].shape[0]
+        meta = {"dim": dim, "hidden": list(hidden), "num_seeds": num_seeds, **(info or {})}
+        with open(os.path.join(tmp, "metadata.json"), "w") as f:
+            json.dump(meta, f, indent=2)
+        shutil.rmtree(path, ignore_errors=True)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def load_model(path: str) -> FeatureModel:
+    """Reads a model written by `save_model`; ValueError naming the path if missing or corrupt."""
+    import json
+    import os
+
+    import orbax.checkpoint as ocp
+
+    meta_path = os.path.join(path, "metadata.json")
+    if not os.path.isfile(meta_path):
+        raise ValueError(f"feature model {path!r} not found: no metadata.json (save_model)")
+    try:
+        with open(meta_path) as f:
+            meta = json.load(f)
+        net = model(meta["dim"], tuple(meta["hidden"]))
+        shapes = jax.eval_shape(
+            lambda: jax.vmap(net.init, in_axes=(0, None))(
+                jax.random.split(jax.random.key(0), meta["num_seeds"]),
+                jnp.zeros(EnvParams().obs_shape),
+            )
+        )
+        checkpointer = ocp.StandardCheckpointer()
+        params = checkpointer.restore(os.path.join(os.path.abspath(path), "params"), shapes)
+        checkpointer.close()
+    except Exception as error:  # noqa: BLE001 - any failure to read means a corrupt model
+        raise ValueError(f"feature model {path!r} is corrupt: {type(error).__name__}") from None
+    return FeatureModel(net=net, params=jax.tree.map(jnp.asarray, params), dim=meta["dim"])

@@ -1,0 +1,504 @@
+"""omega, preferences as actions (SPEC sections 2 and 4.4, paper Fig. 7).
+
+Expectations are computed independently: Q-values by a numpy forward pass of
+the parameters, GPI by a numpy argmax-max, rewards by the "more abundant" rule
+applied to the object counts read off the observations.
+"""
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sfagents import actor, gpi, learner, networks
+from sfagents.agents import dqn, omega
+from sfagents.envs import wrappers
+from sfagents.envs.scavenger import EnvParams
+from sfagents.types import Transition
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ENV = EnvParams()
+OBS_SHAPE = ENV.obs_shape
+POLICIES = np.array([[1.0, 0.0], [0.0, 1.0]], np.float32)
+LIB_HIDDEN = (64, 128)
+LIB_SEEDS = 2
+GAMMA = 0.9
+SF_NET = networks.SFNetwork(2, 4, 2, LIB_HIDDEN)
+
+
+@pytest.fixture(scope="module")
+def library_params():
+    keys = jax.random.split(jax.random.key(123), LIB_SEEDS)
+    return jax.vmap(SF_NET.init, in_axes=(0, None))(keys, jnp.zeros(OBS_SHAPE, jnp.float32))
+
+
+def make_agent(library_params, hold_steps=1, until_pickup=False):
+    return omega.make(
+        OBS_SHAPE,
+        library_params,
+        POLICIES,
+        LIB_HIDDEN,
+        hold_steps=hold_steps,
+        until_pickup=until_pickup,
+    )
+
+
+def observations(seed, n, env=ENV):
+    return wrappers.reset(jax.random.key(seed), env, (n,)).obs
+
+
+def np_q(q_params, obs):
+    """numpy forward pass of the Q-network: flatten -> 64 -> ReLU -> 128 -> ReLU -> 8."""
+    p = jax.tree.map(np.asarray, q_params)["params"]
+    x = np.asarray(obs, np.float64).reshape(*np.shape(obs)[:-3], -1)
+    for name in ("Dense_0", "Dense_1"):
+        x = np.maximum(x @ p[name]["kernel"] + p[name]["bias"], 0.0)
+    return x @ p["Dense_2"]["kernel"] + p["Dense_2"]["bias"]
+
+
+def np_gpi(psi, w):
+    """argmax_a max_p sum_d psi[p, a, d] w[d] per env; psi [E, P, A, D], w [E, D]."""
+    psi = np.asarray(psi, np.float64)
+    q = (psi * np.asarray(w, np.float64)[:, None, None, :]).sum(-1)  # [E, P, A]
+    return q.max(axis=1).argmax(axis=-1)
+
+
+def fresh_random_choices(key, num_envs):
+    """The draw of a fresh choice when epsilon = 1 (values are then irrelevant)."""
+    return np.asarray(dqn.epsilon_greedy(key, jnp.zeros((num_envs, 8)), 1.0))
+
+
+# -- 1. the action set and the network ------------------------------------------------------
+
+
+def test_preferences_order_and_eight_q_outputs(library_params):
+    expected = [[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]]
+    np.testing.assert_array_equal(omega.PREFERENCES, expected)
+    lexicographic = [list(w) for w in itertools.product((-1, 0, 1), repeat=2) if w != (0, 0)]
+    assert lexicographic == expected
+    assert omega.PREFERENCES.shape == (8, 2)
+
+    agent = make_agent(library_params)
+    params = agent.init_params(jax.random.key(0), 0)
+    shapes = jax.tree.map(lambda x: x.shape, params["q"])["params"]
+    assert shapes["Dense_0"]["kernel"] == (484, 64)
+    assert shapes["Dense_1"]["kernel"] == (64, 128)
+    assert shapes["Dense_2"]["kernel"] == (128, 8) and shapes["Dense_2"]["bias"] == (8,)
+    obs = observations(0, 3)
+    q = networks.MLP((64, 128), 8).apply(params["q"], obs)
+    assert q.shape == (3, 8)
+    np.testing.assert_allclose(q, np_q(params["q"], obs), rtol=1e-4, atol=1e-5)
+
+
+# -- 2. the executor is GPI over the library ------------------------------------------------
+
+
+def test_init_params_picks_library_seed_modulo(library_params):
+    agent = make_agent(library_params)
+    for index in range(4):
+        frozen = agent.init_params(jax.random.key(index), index)[learner.FROZEN]
+        want = jax.tree.map(lambda x, i=index: np.asarray(x)[i % LIB_SEEDS], library_params)
+        for a, b in zip(jax.tree.leaves(frozen), jax.tree.leaves(want), strict=True):
+            np.testing.assert_array_equal(a, b)
+    # A traced index (the trainer vmaps init over the seeds) picks the same.
+    traced = jax.vmap(agent.init_params)(jax.random.split(jax.random.key(0), 3), jnp.arange(3))
+    for a, b in zip(
+        jax.tree.leaves(traced[learner.FROZEN]), jax.tree.leaves(library_params), strict=True
+    ):
+        np.testing.assert_array_equal(a, np.asarray(b)[np.array([0, 1, 0])])
+
+
+def test_act_executes_gpi_under_the_chosen_w(library_params):
+    E = 32
+    agent = make_agent(library_params)
+    act = jax.jit(agent.act)
+    obs = observations(7, E)
+    chosen, actions_by_seed = set(), []
+    for index in (0, 1):
+        params = agent.init_params(jax.random.key(5), index)
+        psi_params = jax.tree.map(lambda x, i=index: x[i], library_params)
+        psi = np.asarray(SF_NET.apply(psi_params, obs))  # [E, P, A, D]
+        seed_actions = []
+        for t in range(3):
+            state = agent.init_extra(jax.random.key(0), E)
+            action, _, record = act(params, state, obs, jax.random.key(100 + t), 1.0)
+            choice = np.asarray(record.choice)
+            chosen.update(choice.tolist())
+            w = omega.PREFERENCES[choice]
+            np.testing.assert_array_equal(action, np_gpi(psi, w))
+            np.testing.assert_array_equal(action, gpi.gpi_action(jnp.asarray(psi), jnp.asarray(w)))
+            seed_actions.append(np.asarray(action))
+        actions_by_seed.append(np.stack(seed_actions))
+        # The test can tell the w's apart: GPI's action depends on w for some env.
+        per_w = np.stack([np_gpi(psi, np.broadcast_to(w, (E, 2))) for w in omega.PREFERENCES])
+        assert (per_w != per_w[:1]).any()
+    assert len(chosen) >= 6  # epsilon = 1: random choices, most of the 8 seen
+    # Library seeds 0 and 1 execute differently for the same choices somewhere.
+    assert (actions_by_seed[0] != actions_by_seed[1]).any()
+
+
+# -- 3. holding a chosen w for k steps ------------------------------------------------------
+
+
+def drive(agent, params, num_steps, epsilon, E=4, phi_override=None, seed=0):
+    """act / env step / observe for `num_steps`; returns the choices, ends and keys."""
+    act = jax.jit(agent.act)
+    observe = jax.jit(agent.observe)
+    step = jax.jit(lambda k, s, a: wrappers.step(k, s, a, ENV, jnp.zeros((), bool)))
+    env = wrappers.reset(jax.random.key(seed), ENV, (E,))
+    state = agent.init_extra(jax.random.key(1), E)
+    choices, ends, keys, obs_seen = [], [], [], []
+    for t in range(num_steps):
+        key = jax.random.fold_in(jax.random.key(seed + 1000), t)
+        obs_seen.append(np.asarray(env.obs))
+        action, state, record = act(params, state, env.obs, key, epsilon)
+        env, out = step(jax.random.fold_in(key, 1), env, action)
+        phi = out.phi if phi_override is None else phi_override
+        state = observe(state, phi)
+        choices.append(np.asarray(record.choice))
+        ends.append(np.asarray(record.ends))
+        keys.append(key)
+    return np.stack(choices), np.stack(ends), keys, obs_seen
+
+
+def test_hold_steps_three_holds_the_choice(library_params):
+    E, k, steps = 4, 3, 11
+    agent = make_agent(library_params, hold_steps=k)
+    params = agent.init_params(jax.random.key(2), 0)
+    # A pickup signal on every step must not end the hold when until_pickup is off.
+    choices, ends, keys, _ = drive(agent, params, steps, 1.0, E, phi_override=jnp.ones((E, 2)))
+    changed_at_boundary = False
+    for t in range(steps):
+        if t % k == 0:
+            np.testing.assert_array_equal(choices[t], fresh_random_choices(keys[t], E))
+            if t > 0:
+                changed_at_boundary |= bool((choices[t] != choices[t - 1]).any())
+        else:
+            np.testing.assert_array_equal(choices[t], choices[t - 1])
+        np.testing.assert_array_equal(ends[t], np.full(E, t % k == k - 1))
+    assert changed_at_boundary
+
+
+def test_hold_steps_one_chooses_afresh_every_step(library_params):
+    E, steps = 4, 6
+    agent = make_agent(library_params, hold_steps=1)
+    params = agent.init_params(jax.random.key(3), 0)
+    choices, ends, keys, _ = drive(agent, params, steps, 1.0, E)
+    assert ends.all()
+    for t in range(steps):
+        np.testing.assert_array_equal(choices[t], fresh_random_choices(keys[t], E))
+    assert (choices[1:] != choices[:-1]).any()
+    # Greedy (epsilon 0): each step's choice is argmax_w Q(s, w) of that step's observation.
+    choices, ends, _, obs_seen = drive(agent, params, steps, 0.0, E)
+    assert ends.all()
+    for t in range(steps):
+        np.testing.assert_array_equal(choices[t], np_q(params["q"], obs_seen[t]).argmax(-1))
+
+
+# -- 4. the option variant: until a pickup --------------------------------------------------
+
+
+def test_until_pickup_a_pickup_ends_the_option_for_that_env_only(library_params):
+    E = 4
+    obs = observations(11, E)
+    phi = jnp.zeros((E, 2)).at[1, 1].set(1.0)  # env 1 collects an object of type 1
+    results = {}
+    for until_pickup in (True, False):
+        agent = make_agent(library_params, hold_steps=50, until_pickup=until_pickup)
+        params = agent.init_params(jax.random.key(4), 0)
+        act = jax.jit(agent.act)
+        state = agent.init_extra(jax.random.key(0), E)
+        _, state, first = act(params, state, obs, jax.random.key(20), 1.0)
+        first = np.asarray(first.choice)
+        np.testing.assert_array_equal(state.steps_left, 49)
+        state = agent.observe(state, phi)
+        # A key whose fresh draw for env 1 differs from its held choice.
+        key = next(
+            jax.random.fold_in(jax.random.key(21), i)
+            for i in range(100)
+            if fresh_random_choices(jax.random.fold_in(jax.random.key(21), i), E)[1] != first[1]
+        )
+        _, state, record = act(params, state, obs, key, 1.0)
+        results[until_pickup] = (first, np.asarray(record.choice), fresh_random_choices(key, E))
+        assert not np.asarray(record.ends).any()
+        left = [48, 49, 48, 48] if until_pickup else [48, 48, 48, 48]
+        np.testing.assert_array_equal(state.steps_left, left)
+    first, second, fresh = results[True]
+    np.testing.assert_array_equal(second[[0, 2, 3]], first[[0, 2, 3]])
+    assert second[1] == fresh[1] != first[1]
+    first, second, _ = results[False]
+    np.testing.assert_array_equal(second, first)  # without until_pickup the hold goes on
+
+
+def hand_batch(q_params):
+    """Four transitions: (phi != 0, ends False), (phi 0, ends False), (phi != 0, ends True),
+    (phi 0, ends True); continuing rows choose argmin_w Q(s', w), so U differs from max."""
+    obs_tm1, obs_t = observations(31, 4), observations(32, 4)
+    q_t = np_q(q_params, obs_t)
+    choice = np.array([q_t[0].argmin(), q_t[1].argmin(), 2, 5], np.int32)
+    assert (q_t.max(-1) - q_t[np.arange(4), choice] > 1e-3).all()
+    phi = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [0.0, 0.0]], np.float32)
+    ends = np.array([False, False, True, True])
+    batch = Transition(
+        obs_tm1=obs_tm1,
+        action_tm1=jnp.array([0, 1, 2, 3], jnp.int32),
+        reward_t=jnp.array([1.0, 0.0, -1.0, 0.0]),
+        phi_t=jnp.asarray(phi),
+        obs_t=obs_t,
+        extra=omega.OptionRecord(choice=jnp.asarray(choice), ends=jnp.asarray(ends)),
+    )
+    return batch, choice, np_q(q_params, obs_tm1), q_t
+
+
+def hand_loss(batch, choice, q_tm1, q_t, option_ends):
+    rows = np.arange(len(choice))
+    u = np.where(option_ends, q_t.max(-1), q_t[rows, choice])
+    td = np.asarray(batch.reward_t) + GAMMA * u - q_tm1[rows, choice]
+    return 0.5 * np.sum(td**2)
+
+
+def test_until_pickup_loss_ends_the_option_on_a_pickup(library_params):
+    for until_pickup in (True, False):
+        agent = make_agent(library_params, hold_steps=50, until_pickup=until_pickup)
+        params = agent.init_params(jax.random.key(6), 0)
+        batch, choice, q_tm1, q_t = hand_batch(params["q"])
+        option_ends = np.array([until_pickup, False, True, True])
+        want = hand_loss(batch, choice, q_tm1, q_t, option_ends)
+        flipped = option_ends.copy()
+        flipped[:2] = ~flipped[:2]  # the batch tells U = Q(s', w) from max_w' Q(s', w')
+        assert abs(want - hand_loss(batch, choice, q_tm1, q_t, flipped)) > 1e-3
+        loss, aux = jax.jit(agent.loss)(params, params, batch)
+        np.testing.assert_allclose(loss, want, rtol=1e-4)
+        np.testing.assert_allclose(aux["q_mean"], q_tm1.mean(), rtol=1e-4, atol=1e-6)
+
+
+# -- 5. hold_steps = 1 is plain Q-learning over the 8 choices -------------------------------
+
+
+def rollout(agent, params, env, seed, E=8, T=50, epsilon=1.0):
+    state = actor.init(agent, env, E, jax.random.key(seed))
+    run = jax.jit(
+        lambda p, s, k: actor.rollout(agent, env, p, s, k, jnp.zeros((), jnp.int32), T, epsilon)
+    )
+    return run(params, state, jax.random.key(seed + 1))[1]
+
+
+def test_hold_one_loss_is_q_learning_over_choices(library_params):
+    agent = make_agent(library_params, hold_steps=1)
+    params = agent.init_params(jax.random.key(8), 1)
+    env = EnvParams(task="more_abundant")
+    transitions = rollout(agent, params, env, 40, E=4, T=20, epsilon=0.5)
+    batch = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), transitions)
+    assert np.asarray(batch.extra.ends).all()
+    assert (np.asarray(batch.reward_t) != 0).any()
+    choice = np.asarray(batch.extra.choice)
+    q_tm1, q_t = np_q(params["q"], batch.obs_tm1), np_q(params["q"], batch.obs_t)
+    rows = np.arange(choice.size)
+    td = np.asarray(batch.reward_t) + 0.9 * q_t.max(-1) - q_tm1[rows, choice]
+    loss, _ = jax.jit(agent.loss)(params, params, batch)
+    np.testing.assert_allclose(loss, 0.5 * np.sum(td**2), rtol=1e-4)
+    # With a separate target network (a second params tree) the bootstrap comes from it.
+    target = agent.init_params(jax.random.key(9), 1)
+    loss, _ = jax.jit(agent.loss)(params, target, batch)
+    q_t = np_q(target["q"], batch.obs_t)
+    td = np.asarray(batch.reward_t) + 0.9 * q_t.max(-1) - q_tm1[rows, choice]
+    np.testing.assert_allclose(loss, 0.5 * np.sum(td**2), rtol=1e-4)
+
+
+# -- 6. the "more abundant" reward as omega sees it -----------------------------------------
+
+
+def test_rollout_rewards_follow_the_more_abundant_rule(library_params):
+    agent = make_agent(library_params, hold_steps=1)
+    params = agent.init_params(jax.random.key(10), 0)
+    env = EnvParams(task="more_abundant")
+    tr = jax.tree.map(np.asarray, rollout(agent, params, env, 50, E=16, T=100, epsilon=1.0))
+    counts_before = tr.obs_tm1[..., :2].sum(axis=(-3, -2))  # [T, E, 2]: objects per type
+    counts_after = tr.obs_t[..., :2].sum(axis=(-3, -2))
+    np.testing.assert_array_equal(counts_after, counts_before - tr.phi_t)
+    assert (tr.phi_t.sum(-1) <= 1).all()
+    sign = np.where(counts_before >= counts_before[..., ::-1], 1.0, -1.0)
+    expected = (tr.phi_t * sign).sum(-1)
+    np.testing.assert_array_equal(tr.reward_t, expected)
+    picked = tr.phi_t.sum(-1) > 0
+    assert picked.sum() >= 10
+    assert set(np.unique(tr.reward_t[picked])) == {-1.0, 1.0}
+    linear = tr.phi_t @ np.asarray(env.w, np.float32)
+    assert (tr.reward_t != linear).any()  # not phi . w for the (unused) linear w
+
+
+# -- 7. the optimiser leaves the library alone ----------------------------------------------
+
+
+@pytest.mark.parametrize("grad_into_frozen", [False, True])
+def test_learner_update_leaves_frozen_params(library_params, grad_into_frozen):
+    agent = make_agent(library_params, hold_steps=1)
+    if grad_into_frozen:  # gradients reach the library: the optimiser must still drop them
+
+        def loss(params, target, batch):
+            value, aux = make_agent(library_params).loss(params, target, batch)
+            extra = sum(jnp.sum(x) for x in jax.tree.leaves(params[learner.FROZEN]))
+            return value + 1e-3 * extra, aux
+
+        agent = agent._replace(loss=loss)
+    cfg = learner.LearnerConfig()
+    params = agent.init_params(jax.random.key(12), 0)
+    env = EnvParams(task="more_abundant")
+    batch = jax.tree.map(
+        lambda x: x.reshape(-1, *x.shape[2:]), rollout(agent, params, env, 60, E=5, T=2)
+    )
+    example = jax.tree.map(lambda x: x[0], batch)
+    state = learner.init(agent, cfg, jax.random.key(12), example, 0)
+    update = jax.jit(lambda s, b, k: learner.update(agent, cfg, s, b, k))
+    for i in range(3):
+        state, metrics = update(state, batch, jax.random.key(i))
+        assert np.isfinite(metrics["loss"])
+    if grad_into_frozen:
+        grads = jax.grad(lambda p: agent.loss(p, p, batch)[0])(state.params)
+        assert any(np.abs(g).max() > 0 for g in jax.tree.leaves(grads[learner.FROZEN]))
+    for a, b in zip(
+        jax.tree.leaves(state.params[learner.FROZEN]),
+        jax.tree.leaves(params[learner.FROZEN]),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(a, b)
+    diffs = [
+        np.abs(np.asarray(a) - np.asarray(b)).max()
+        for a, b in zip(
+            jax.tree.leaves(state.params["q"]), jax.tree.leaves(params["q"]), strict=True
+        )
+    ]
+    assert max(diffs) > 0
+    assert int(state.num_updates) == 3
+
+
+# -- 8. end to end through the launcher -----------------------------------------------------
+
+TINY = [
+    "--config.num_seeds=2",
+    "--config.train.eval_episodes=2",
+    "--config.actor.num_envs=2",
+    "--progress=false",
+]
+
+
+def launch(*args):
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "launch.main", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.fixture(scope="module")
+def sf_library(tmp_path_factory):
+    run = tmp_path_factory.mktemp("omega_e2e") / "sf_12"
+    out = launch(
+        "--config=configs/sf_library.py:policies=12,quick",
+        f"--workdir={run}",
+        "--config.train.num_episodes=4",
+        "--config.train.eval_every_episodes=2",
+        *TINY,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (run / "library" / "metadata.json").is_file()
+    return run / "library"
+
+
+def read_rows(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def all_finite(obj):
+    if isinstance(obj, dict):
+        return all(all_finite(v) for v in obj.values())
+    if isinstance(obj, list):
+        return all(all_finite(v) for v in obj)
+    if isinstance(obj, bool | str) or obj is None:
+        return True
+    return bool(np.isfinite(obj))
+
+
+def test_omega_run_end_to_end(sf_library, tmp_path):
+    run = tmp_path / "omega"
+    out = launch(
+        f"--config=configs/omega.py:quick,library={sf_library}",
+        f"--workdir={run}",
+        "--config.train.num_episodes=4",
+        "--config.train.eval_every_episodes=2",
+        *TINY,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    config = json.loads((run / "config.json").read_text())
+    assert config["agent"] == "omega" and config["env"]["task"] == "more_abundant"
+    assert config["omega"]["hold_steps"] == 1 and config["omega"]["until_pickup"] is False
+    results = json.loads((run / "results.json").read_text())
+    assert all_finite(results)
+    assert len(results["final_eval_return"]) == 2 and results["num_seeds"] == 2
+    assert results["transitions"] == 4 * 50
+    rows = read_rows(run / "metrics.jsonl")
+    assert len(rows) == 2 and all(all_finite(r) for r in rows)
+    assert [r["transitions"] for r in rows] == [100, 200]
+    fixed = json.loads((run / "fixed_w.json").read_text())
+    assert set(fixed) == {"1,1", "1,0", "1,-1"}
+    for entry in fixed.values():
+        assert set(entry) == {"mean", "sem", "n_seeds"}
+        assert entry["n_seeds"] == LIB_SEEDS and all_finite(entry)
+        assert -10.0 <= entry["mean"] <= 10.0 and entry["sem"] >= 0.0
+
+
+def test_omega_until_pickup_run(sf_library, tmp_path):
+    run = tmp_path / "omega_pickup"
+    out = launch(
+        f"--config=configs/omega.py:quick,library={sf_library},hold=until_pickup",
+        f"--workdir={run}",
+        "--config.train.num_episodes=2",
+        "--config.train.eval_every_episodes=2",
+        *TINY,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    config = json.loads((run / "config.json").read_text())
+    assert config["omega"]["until_pickup"] is True and config["omega"]["hold_steps"] == 50
+    assert all_finite(json.loads((run / "results.json").read_text()))
+    assert len(read_rows(run / "metrics.jsonl")) == 1
+    assert set(json.loads((run / "fixed_w.json").read_text())) == {"1,1", "1,0", "1,-1"}
+
+
+def assert_one_line_exit_2(out, workdir, *words):
+    assert out.returncode == 2, (out.returncode, out.stderr[-2000:])
+    assert out.stderr.count("\n") == 1 and out.stderr.endswith("\n"), out.stderr
+    for word in words:
+        assert word in out.stderr, out.stderr
+    assert not workdir.exists()
+
+
+def test_hold_zero_is_refused(tmp_path):
+    library = tmp_path / "unused_library"
+    out = launch(
+        f"--config=configs/omega.py:quick,library={library},hold=0", f"--workdir={tmp_path / 'a'}"
+    )
+    assert_one_line_exit_2(out, tmp_path / "a", "hold")
+    out = launch(
+        "--config=configs/omega.py:quick",
+        "--config.omega.hold_steps=0",
+        f"--workdir={tmp_path / 'b'}",
+    )
+    assert_one_line_exit_2(out, tmp_path / "b", "hold_steps")
+
+
+def test_missing_library_is_refused(tmp_path):
+    out = launch(
+        f"--config=configs/omega.py:quick,library={tmp_path / 'nowhere'}",
+        f"--workdir={tmp_path / 'out'}",
+    )
+    assert_one_line_exit_2(out, tmp_path / "out", "not found", "nowhere")
