@@ -50,3 +50,39 @@ def fig7(omega_dir: str, dqn_dir: str | None, out_dir: str) -> list[str]:
         )
         paths.append(path)
     return paths
+
+
+def transitions_to_reach(run_dir: str, level: float, key: str = "eval_return") -> int | None:
+    """The first `transitions` (per seed) at which the seed-mean `key` reaches `level`."""
+    x, mean, _ = curve(run_dir, key)
+    hits = np.flatnonzero(mean >= level)
+    return int(x[hits[0]]) if hits.size else None
+
+
+def gpi_true_w(fig_dir: str, name: str = "Pi12") -> tuple[float, float]:
+    """GPE + GPI with the true w3, (mean, sem) over seeds, from a gpi_eval results.json."""
+    with open(os.path.join(fig_dir, "results.json")) as f:
+        entry = json.load(f)["sets"][name]["w3"]
+    return entry["mean"], entry["sem"]
+
+
+def fig5(
+    regressed: dict[str, str],
+    out_path: str,
+    true_w: tuple[float, float] | None = None,
+    dqn_dir: str | None = None,
+    x: str = "transitions",
+    key: str = "eval_return",
+    max_x: float | None = None,
+    title: str = "Fig. 5: task w3 = [1, -1]",
+) -> str:
+    """Fig. 5A/5B: curves of GPI with a regressed w (name -> run dir), optionally Q-learning,
+    and the GPI-with-the-true-w3 line; `max_x` clips the x axis (5B: the first episodes)."""
+    curves = {}
+    for name, run_dir in {**regressed, **({"Q-learning": dqn_dir} if dqn_dir else {})}.items():
+        cx, mean, sem = curve(run_dir, key, x)
+        keep = cx <= max_x if max_x is not None else np.ones_like(cx, bool)
+        curves[name] = (cx[keep], mean[keep], sem[keep])
+    hlines = {"GPE + GPI, true w3": true_w} if true_w else None
+    plots.learning_curves(out_path, curves, hlines, xlabel=x, title=title)
+    return out_path
