@@ -5,7 +5,7 @@
 Flags: --repeats=5 (timed calls per size, after a compile warm-up; the median
 is reported with min/max), --sizes=1,64,1024,8192 (vmapped environments B),
 --steps=0 (scan length per call; 0 picks a per-size default, about 1M env
-steps a call, so that a call takes 0.3-1 s), --numpy_steps=50000 (steps per
+steps a call, so that a call takes 0.3-2 s), --numpy_steps=50000 (steps per
 timed numpy repeat), --check (first assert that the numpy baseline agrees with the JAX
 env), --no_obs (add a column with the observation left unconsumed, which XLA
 then removes as dead code: the cost of rendering it is the difference).
@@ -14,9 +14,12 @@ What is timed, per size B: one jitted call of a `lax.scan` over `steps`
 iterations of [draw B random actions with jax.random, `wrappers.step` (vmapped
 `scavenger.step`, auto-reset included: every 50th step resets all B envs)].
 The carry holds the `VecState` (with the next observation) and a running sum
-of `obs_tp1`, the next state's obs and the reward, so that neither
+of `obs_tp1`, the next state's obs, the reward and phi, so that neither
 observation can be dropped by XLA; the final state is returned too. Rate =
-B * steps / wall time of the call (after `block_until_ready`).
+B * steps / wall time of the call (after `block_until_ready`); the table also
+gives B * steps / CPU time of the process (all threads), which shows how many
+cores XLA keeps busy and puts its thread pool and the single-threaded
+baseline on the same footing (it is not immune to other jobs either).
 
 The baseline is `bench.numpy_scavenger.NumpyScavenger` (same rules, plain
 numpy), one environment stepped at a time in Python under a random policy
@@ -53,7 +56,7 @@ def default_steps(batch: int, episode_length: int) -> int:
     """Scan length for B envs: ~1M env steps a call, 100..60,000 scan steps, whole episodes.
 
     At the rates measured on the 2-core machine (0.18M/s at B=1, >1M/s from
-    B=64 on) every call then takes 0.3-1 s.
+    B=64 on) every call then takes 0.3-2 s (more when the machine is busy).
     """
     steps = min(60_000, max(100, math.ceil(1_000_000 / batch)))
     return math.ceil(steps / episode_length) * episode_length
@@ -92,15 +95,16 @@ def time_jax(batch: int, steps: int, repeats: int, params: EnvParams, seed: int,
     t0 = time.perf_counter()
     key, state, acc = jax.block_until_ready(rollout(key, state, acc))
     warmup = time.perf_counter() - t0
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats):
         if not with_obs:  # the variant returned a placeholder obs; give it a real one back
             state = state._replace(obs=jnp.zeros((batch, *params.obs_shape), jnp.float32))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         key, state, acc = jax.block_until_ready(rollout(key, state, acc))
         rates.append(batch * steps / (time.perf_counter() - t0))
+        cpu_rates.append(batch * steps / (time.process_time() - c0))
     assert np.isfinite(float(acc))
-    return rates, warmup
+    return rates, cpu_rates, warmup
 
 
 def time_numpy(steps: int, repeats: int, params: EnvParams, seed: int):
@@ -108,16 +112,17 @@ def time_numpy(steps: int, repeats: int, params: EnvParams, seed: int):
     env = numpy_scavenger.NumpyScavenger(params)
     rng = np.random.default_rng(seed)
     env.reset(rng)
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats + 1):  # the first is a warm-up
         actions = rng.integers(0, scavenger.NUM_ACTIONS, steps).tolist()
         total = 0.0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for a in actions:
             obs, r, phi, done = env.step(a)
             total += r
         rates.append(steps / (time.perf_counter() - t0))
-    return rates[1:]
+        cpu_rates.append(steps / (time.process_time() - c0))
+    return rates[1:], cpu_rates[1:]
 
 
 def _fmt(rate: float) -> str:
@@ -134,20 +139,20 @@ def main(argv):
 
     print(f"jax {jax.__version__} on {jax.devices()[0].platform}, {len(jax.devices())} device(s)")
     print(f"{os.cpu_count()} CPUs; load average at start {os.getloadavg()[0]:.2f} (1 min)")
-    np_rates = time_numpy(_NUMPY_STEPS.value, repeats, params, _SEED.value)
+    np_rates, np_cpu = time_numpy(_NUMPY_STEPS.value, repeats, params, _SEED.value)
     np_median = statistics.median(np_rates)
     print(
         f"numpy baseline (1 env, Python loop): median {_fmt(np_median)} steps/s "
         f"(min {_fmt(min(np_rates))}, max {_fmt(max(np_rates))}, {repeats} x "
-        f"{_NUMPY_STEPS.value} steps)",
+        f"{_NUMPY_STEPS.value} steps; per CPU-second {_fmt(statistics.median(np_cpu))})",
         flush=True,
     )
 
     rows = []
     for batch in sizes:
         steps = _STEPS.value or default_steps(batch, params.episode_length)
-        rates, warmup = time_jax(batch, steps, repeats, params, _SEED.value)
-        row = dict(batch=batch, steps=steps, rates=rates, warmup=warmup)
+        rates, cpu_rates, warmup = time_jax(batch, steps, repeats, params, _SEED.value)
+        row = dict(batch=batch, steps=steps, rates=rates, cpu=statistics.median(cpu_rates))
         if _NO_OBS.value:
             row["no_obs"] = statistics.median(
                 time_jax(batch, steps, repeats, params, _SEED.value, with_obs=False)[0]
@@ -160,8 +165,11 @@ def main(argv):
             flush=True,
         )
 
-    header = "| B | scan steps/call | steps/s (median) | min | max | speed-up vs numpy |"
-    rule = "|---:|---:|---:|---:|---:|---:|"
+    header = (
+        "| B | scan steps/call | steps/s (median) | min | max | speed-up vs numpy "
+        "| steps per CPU-second (median) |"
+    )
+    rule = "|---:|---:|---:|---:|---:|---:|---:|"
     if _NO_OBS.value:
         header += " steps/s, obs unused (median) |"
         rule += "---:|"
@@ -174,14 +182,14 @@ def main(argv):
         med = statistics.median(row["rates"])
         line = (
             f"| {row['batch']} | {row['steps']} | {_fmt(med)} | {_fmt(min(row['rates']))} | "
-            f"{_fmt(max(row['rates']))} | {med / np_median:.1f}x |"
+            f"{_fmt(max(row['rates']))} | {med / np_median:.1f}x | {_fmt(row['cpu'])} |"
         )
         if _NO_OBS.value:
             line += f" {_fmt(row['no_obs'])} |"
         print(line)
     print(
         f"| numpy, 1 env | - | {_fmt(np_median)} | {_fmt(min(np_rates))} | "
-        f"{_fmt(max(np_rates))} | 1x |"
+        f"{_fmt(max(np_rates))} | 1x | {_fmt(statistics.median(np_cpu))} |"
     )
     print(f"\nload average at the end {os.getloadavg()[0]:.2f} (1 min)")
     by_batch = {row["batch"]: statistics.median(row["rates"]) for row in rows}

@@ -215,11 +215,11 @@ def observe(state: State, params: EnvParams) -> jax.Array:
     Every position p is drawn at (p - agent) mod 11, so the agent is always at
     [0, 0] and the wall cross, which moves, carries the absolute position.
     """
-    rows = (state.agent[0] + jnp.arange(ARENA)) % ARENA
-    cols = (state.agent[1] + jnp.arange(ARENA)) % ARENA
-    # One gather of the rolled grid, with walls encoded as an extra code.
+    # The grid with walls as an extra code, tiled 2 x 2 so that the rolled view is one
+    # contiguous 11 x 11 window starting at the agent (cheaper than a 2-D gather under vmap).
     codes = jnp.where(jnp.asarray(WALL), params.num_types + 2, state.grid.astype(jnp.int32))
-    rolled = codes[rows[:, None], cols[None, :]]
+    tiled = jnp.tile(codes, (2, 2))
+    rolled = jax.lax.dynamic_slice(tiled, (state.agent[0], state.agent[1]), (ARENA, ARENA))
     channel_code = np.arange(1, params.num_channels + 1)  # types 1..D, agent D+1, wall D+2
     obs = (rolled[..., None] == channel_code).astype(jnp.float32)
     agent_plane = np.zeros((ARENA, ARENA, params.num_channels), np.float32)
