@@ -7,6 +7,7 @@ Two estimators, both jittable and vmappable over seeds:
   w_hat = (sum phi phi^T + ridge * I)^{-1} sum phi r, which is online and
   O(D^2) in memory. With no data yet (or rank-deficient features) the ridge
   keeps the solve finite: the estimate is 0 along directions never seen.
+  The ridge is relative to the data's scale (see `solve`).
 """
 
 from __future__ import annotations
@@ -52,6 +53,13 @@ def accumulate(stats: Statistics, phi: jax.Array, r: jax.Array) -> Statistics:
 
 
 def solve(stats: Statistics, ridge: float = RIDGE) -> jax.Array:
-    """The ridge least-squares estimate [D]: argmin_w sum (w . phi - r)^2 + ridge |w|^2."""
-    eye = jnp.eye(stats.phi_r.shape[0], dtype=stats.phi_r.dtype)
-    return jnp.linalg.solve(stats.phi_phi + ridge * eye, stats.phi_r)
+    """The ridge least-squares estimate [D]: argmin_w sum (w . phi - r)^2 + lam |w|^2.
+
+    lam = ridge * (trace(sum phi phi^T) / D + 1) scales with the data, so that in
+    float32 the ridge is never lost to rounding: exactly collinear features still
+    give a finite (minimum-norm-like) estimate.
+    """
+    d = stats.phi_r.shape[0]
+    lam = ridge * (jnp.trace(stats.phi_phi) / d + 1.0)
+    eye = jnp.eye(d, dtype=stats.phi_r.dtype)
+    return jnp.linalg.solve(stats.phi_phi + lam * eye, stats.phi_r)
