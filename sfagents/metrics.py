@@ -23,6 +23,7 @@ def write_json(path: str, obj) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".json.tmp", dir=folder)
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
     try:
         with os.fdopen(fd, "w") as f:
             json.dump(obj, f, indent=2, sort_keys=True)
@@ -52,6 +53,7 @@ def write_rows(path: str, rows: Sequence[dict]) -> None:
     """Replaces a JSONL file atomically with `rows`."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(suffix=".jsonl.tmp", dir=folder)
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
     with os.fdopen(fd, "w") as f:
         for row in rows:
             f.write(json.dumps(row, sort_keys=True) + "\n")

@@ -23,6 +23,7 @@ def _save(fig, path: str) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".png", dir=folder)
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
     os.close(fd)
     try:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")

@@ -31,6 +31,7 @@ def save_png(path: str | os.PathLike, image: np.ndarray) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".png", dir=folder)
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
     os.close(fd)
     try:
         matplotlib.image.imsave(tmp, image, format="png")
