@@ -152,8 +152,15 @@ def main(argv):
         train.clear(workdir)
     os.makedirs(workdir, exist_ok=True)
     metrics.write_json(config_path, data)
+    return run_job(lambda: train.run(settings, workdir, progress=_PROGRESS.value))
+
+
+def run_job(job) -> int:
+    """Runs a training job; prints its results (0), or reports a stop by signal (128 + signum)."""
+    from sfagents import train
+
     try:
-        results = train.run(settings, workdir, progress=_PROGRESS.value)
+        results = job()
     except train.RunError as error:
         fail(str(error))
     except train.Stop as stop:
@@ -193,13 +200,7 @@ def run_phi_learning(config, workdir: str) -> int:
         shutil.rmtree(workdir)
     os.makedirs(workdir, exist_ok=True)
     metrics.write_json(config_path, data)
-    try:
-        results = phi_learning.run(config, workdir, progress=_PROGRESS.value)
-    except train.Stop as stop:
-        print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
-        return 128 + stop.signum
-    print(json.dumps(results, indent=2, sort_keys=True))
-    return 0
+    return run_job(lambda: phi_learning.run(config, workdir, progress=_PROGRESS.value))
 
 
 def run_gpi_eval(config, workdir: str) -> int:

@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 
 import numpy as np
+
+from sfagents import atomic
 
 
 def mean_sem(values: Sequence[float]) -> dict:
@@ -19,20 +20,10 @@ def mean_sem(values: Sequence[float]) -> dict:
 
 
 def write_json(path: str, obj) -> None:
-    """Writes JSON atomically (a temporary file in the same folder, then a rename)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".json.tmp", dir=folder)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2, sort_keys=True)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Writes JSON atomically."""
+    with atomic.replace(path, ".json.tmp") as tmp, open(tmp, "w") as f:
+        json.dump(obj, f, indent=2, sort_keys=True)
+        f.write("\n")
 
 
 def read_rows(path: str) -> list[dict]:
@@ -51,13 +42,9 @@ def read_rows(path: str) -> list[dict]:
 
 def write_rows(path: str, rows: Sequence[dict]) -> None:
     """Replaces a JSONL file atomically with `rows`."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(suffix=".jsonl.tmp", dir=folder)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
-    with os.fdopen(fd, "w") as f:
+    with atomic.replace(path, ".jsonl.tmp") as tmp, open(tmp, "w") as f:
         for row in rows:
             f.write(json.dumps(row, sort_keys=True) + "\n")
-    os.replace(tmp, path)
 
 
 def append_row(path: str, row: dict) -> None:

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+
+from sfagents import atomic
 
 
 def _pyplot():
@@ -19,18 +19,9 @@ def _pyplot():
 
 
 def _save(fig, path: str) -> None:
-    """Writes a figure atomically (temporary file, then rename)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=folder)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
-    os.close(fd)
-    try:
+    """Writes a figure atomically."""
+    with atomic.replace(path, ".png") as tmp:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def polar_returns(

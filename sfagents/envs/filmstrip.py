@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 
 import numpy as np
+
+from sfagents import atomic
 
 
 def filmstrip(frames: Sequence[np.ndarray], per_row: int = 10, gap: int = 2) -> np.ndarray:
@@ -24,18 +25,8 @@ def filmstrip(frames: Sequence[np.ndarray], per_row: int = 10, gap: int = 2) -> 
 
 
 def save_png(path: str | os.PathLike, image: np.ndarray) -> None:
-    """Writes an RGB image atomically: a temporary file in the same folder, then a rename."""
+    """Writes an RGB image atomically."""
     import matplotlib.image
 
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=folder)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
-    os.close(fd)
-    try:
+    with atomic.replace(path, ".png") as tmp:
         matplotlib.image.imsave(tmp, image, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
