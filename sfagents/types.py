@@ -44,15 +44,16 @@ class Agent(NamedTuple):
       init_params: (key, index) -> params; index is the seed's position in
         the run (0..S-1), for agents that load per-seed parameters.
       init_extra: (key, num_envs) -> actor-side state per env (e.g. the SF
-        agent's policy index), `()` when there is none.
-      begin_episode: (key, extra) -> extra; called when new episodes start.
+        agent's policy index); default `()`, none.
+      begin_episode: (key, extra) -> extra; called when new episodes start
+        (default: unchanged).
       act: (params, extra, obs [E, 11, 11, C], key, epsilon) -> (action [E],
         extra, record): the primitive actions, the updated actor state, and
         what goes in `Transition.extra`.
       act_greedy: (params, extra, obs) -> (action [E], extra); the evaluation
         policy (greedy Q for Q-learning, GPI for successor features).
       observe: (extra, phi [E, D]) -> extra; called after every environment
-        step (e.g. to end an option on a pickup).
+        step (e.g. to end an option on a pickup; default: unchanged).
       loss: (params, target_params, batch: Transition [B]) -> (loss [],
         metrics dict of scalars). Minimised by the learner with optax; a
         top-level "frozen" entry of the params (e.g. a loaded SF library) is
@@ -63,10 +64,10 @@ class Agent(NamedTuple):
     """
 
     init_params: Callable[..., Params]
-    init_extra: Callable[..., PyTree]
-    begin_episode: Callable[..., PyTree]
     act: Callable[..., tuple[jax.Array, PyTree, PyTree]]
     act_greedy: Callable[..., tuple[jax.Array, PyTree]]
-    observe: Callable[..., PyTree]
     loss: Callable[..., tuple[jax.Array, dict]]
+    init_extra: Callable[..., PyTree] = lambda key, num_envs: ()  # stateless actors
+    begin_episode: Callable[..., PyTree] = lambda key, extra: extra
+    observe: Callable[..., PyTree] = lambda extra, phi: extra
     fit: Callable[..., Params] | None = None

@@ -60,10 +60,7 @@ def make(obs_shape, num_actions: int = 4, hidden=(64, 128), gamma: float = 0.9) 
 
     return Agent(
         init_params=init_params,
-        init_extra=lambda key, num_envs: (),
-        begin_episode=lambda key, extra: extra,
         act=act,
         act_greedy=act_greedy,
-        observe=lambda extra, phi: extra,
         loss=loss,
     )

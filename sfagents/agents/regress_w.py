@@ -92,11 +92,8 @@ def make(
 
     return Agent(
         init_params=init_params,
-        init_extra=lambda key, num_envs: (),
-        begin_episode=lambda key, extra: extra,
         act=act,
         act_greedy=act_greedy,
-        observe=lambda extra, phi: extra,
         loss=loss,
         fit=fit if estimator == "closed_form" else None,
     )
