@@ -80,7 +80,7 @@ class Checkpointer:
             try:
                 saved = self._manager.restore(step, args=ocp.args.StandardRestore(target))
                 state = from_saveable(saved, like)
-                _check_finite_structure(state, like)
+                _check_shapes(state, like)
                 return step, state
             except Exception as error:  # noqa: BLE001 - any failure means "try the previous one"
                 logging.warning(
@@ -96,7 +96,7 @@ class Checkpointer:
         self._manager.close()
 
 
-def _check_finite_structure(state: PyTree, like: PyTree) -> None:
+def _check_shapes(state: PyTree, like: PyTree) -> None:
     for x, ref in zip(jax.tree.leaves(state), jax.tree.leaves(like), strict=True):
         if np.shape(x) != np.shape(ref):
             raise ValueError(f"leaf of shape {np.shape(x)} where {np.shape(ref)} was expected")

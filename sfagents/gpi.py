@@ -33,7 +33,7 @@ def gpi_action(psi: jax.Array, w: jax.Array) -> jax.Array:
     Returns:
       action: int32 [...].
     """
-    return jnp.argmax(jnp.max(gpe(psi, w), axis=-2), axis=-1).astype(jnp.int32)
+    return jnp.argmax(gpi_values(psi, w), axis=-1).astype(jnp.int32)
 
 
 def gpi_values(psi: jax.Array, w: jax.Array) -> jax.Array:

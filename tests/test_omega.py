@@ -7,14 +7,12 @@ applied to the object counts read off the observations.
 
 import itertools
 import json
-import os
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from launcher import launch
 
 from sfagents import actor, gpi, learner, networks
 from sfagents.agents import dqn, omega
@@ -22,7 +20,6 @@ from sfagents.envs import wrappers
 from sfagents.envs.scavenger import EnvParams
 from sfagents.types import Transition
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ENV = EnvParams()
 OBS_SHAPE = ENV.obs_shape
 POLICIES = np.array([[1.0, 0.0], [0.0, 1.0]], np.float32)
@@ -386,18 +383,6 @@ TINY = [
     "--config.actor.num_envs=2",
     "--progress=false",
 ]
-
-
-def launch(*args):
-    env = dict(os.environ, PYTHONPATH=ROOT)
-    return subprocess.run(
-        [sys.executable, "-m", "launch.main", *args],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,10 @@
 """A tiny SF library run through the launcher, then the gpi_eval job on it."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
+from launcher import launch
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = [
     "--config.num_seeds=2",
     "--config.train.num_episodes=40",
@@ -16,18 +13,6 @@ TINY = [
     "--config.actor.num_envs=2",
     "--progress=false",
 ]
-
-
-def launch(*args):
-    env = dict(os.environ, PYTHONPATH=ROOT)
-    return subprocess.run(
-        [sys.executable, "-m", "launch.main", *args],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 def test_sf_library_run_then_gpi_eval(tmp_path):

@@ -14,59 +14,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from spec_reference import (  # noqa: I001
+    ARENA,
+    DOWN,
+    LEFT,
+    RIGHT,
+    UP,
+    make_state,
+    reference_move,
+    reference_obs,
+)
 
 from sfagents.envs import scavenger, wrappers
 from sfagents.envs.scavenger import EnvParams
 
-ARENA = 11
-SPEC_WALL = np.zeros((ARENA, ARENA), bool)
-SPEC_WALL[0, :] = True
-SPEC_WALL[:, 0] = True
-SPEC_MOVES = {0: (0, 1), 1: (0, -1), 2: (-1, 0), 3: (1, 0)}
-UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 BATCH_SHAPES = [pytest.param((4,), id="E"), pytest.param((2, 3), id="S_E")]
 
 
 # --------------------------------------------------------------------------
 # Helpers.
 # --------------------------------------------------------------------------
-
-
-def make_state(agent, objects=(), t=0) -> scavenger.State:
-    """A hand-built two-type `State` with `objects` as ((x, y), type) pairs."""
-    grid = np.zeros((ARENA, ARENA), np.int8)
-    counts = np.zeros(2, np.int32)
-    for (x, y), kind in objects:
-        grid[x, y] = kind + 1
-        counts[kind] += 1
-    return scavenger.State(
-        grid=jnp.asarray(grid),
-        agent=jnp.asarray(agent, jnp.int32),
-        counts=jnp.asarray(counts),
-        t=jnp.asarray(t, jnp.int32),
-    )
-
-
-def reference_obs(grid, agent) -> np.ndarray:
-    """The spec's egocentric image: what is at p is drawn at (p - agent) mod 11."""
-    grid = np.asarray(grid)
-    ax, ay = (int(v) for v in np.asarray(agent))
-    absolute = np.zeros((ARENA, ARENA, 4), np.float32)
-    absolute[..., 0] = grid == 1
-    absolute[..., 1] = grid == 2
-    absolute[ax, ay, 2] = 1.0
-    absolute[..., 3] = SPEC_WALL
-    xs, ys = np.meshgrid(np.arange(ARENA), np.arange(ARENA), indexing="ij")
-    obs = np.zeros_like(absolute)
-    obs[(xs - ax) % ARENA, (ys - ay) % ARENA] = absolute[xs, ys]
-    return obs
-
-
-def reference_move(agent, action) -> tuple[int, int]:
-    """The spec's movement rule: wrap modulo 11, a move into a wall stays put."""
-    dx, dy = SPEC_MOVES[int(action)]
-    x, y = (int(agent[0]) + dx) % ARENA, (int(agent[1]) + dy) % ARENA
-    return (int(agent[0]), int(agent[1])) if SPEC_WALL[x, y] else (x, y)
 
 
 def agent_from_obs(obs) -> tuple[int, int]:
