@@ -9,6 +9,16 @@ writes results.json and the polar plot fig<figure>.png.
 
 figure=6a: Pi12, Pi34, Pi5 (disjoint sets); figure=6b: Pi4, Pi42, Pi425, Pi4251,
 Pi42513 (growing sets); figure=5a: Pi12 only. `:quick` evaluates 100 episodes.
+
+sets=trained (the default) takes each set from its own run, `<root>/sf_<set>`,
+whose one network learned all the set's policies together. sets=grown builds
+each set by adding single-policy libraries, `<root>/sf_<i>` for each policy i
+in the set's order (SPEC section 4.5: a library grown with newly learned
+policies); `launch.reproduce` uses it for Fig. 6, so five single-policy runs
+serve all eight sets.
+
+  python -m launch.main --config=configs/gpi_eval.py:figure=6b,root=runs,sets=grown \\
+      --workdir=runs/fig6b_grown
 """
 
 from configs import base
@@ -21,16 +31,24 @@ FIGURES = {
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/gpi_eval.py", allowed=("figure", "root"))
+    c, pairs = base.make(arg, "configs/gpi_eval.py", allowed=("figure", "root", "sets"))
     figure = pairs.get("figure", "6a")
     if figure not in FIGURES:
         raise ValueError(
             f"configs/gpi_eval.py argument figure={figure!r} is invalid: allowed {list(FIGURES)}"
         )
     root = pairs.get("root", "runs")
+    sets = pairs.get("sets", "trained")
+    if sets not in ("trained", "grown"):
+        raise ValueError(
+            f"configs/gpi_eval.py argument sets={sets!r} is invalid: allowed 'trained' or 'grown'"
+        )
     c.job = "gpi_eval"
     c.gpi_eval.figure = figure
-    c.gpi_eval.libraries = tuple(f"Pi{s}={root}/sf_{s}/library" for s in FIGURES[figure])
+    c.gpi_eval.libraries = tuple(
+        f"Pi{s}=" + "+".join(f"{root}/sf_{p}/library" for p in (s if sets == "grown" else [s]))
+        for s in FIGURES[figure]
+    )
     if "quick" in (arg or "").split(","):
         c.gpi_eval.num_episodes = 100
     return c

@@ -211,10 +211,13 @@ def run_gpi_eval(config, workdir: str) -> int:
     for entry in config.gpi_eval.libraries:
         name, sep, path = entry.partition("=")
         if not sep or not name or not path:
-            fail(f"config.gpi_eval.libraries entry {entry!r} is invalid: allowed name=path")
+            fail(
+                f"config.gpi_eval.libraries entry {entry!r} is invalid: allowed name=path "
+                "or name=path+path+..."
+            )
         libraries[name] = path
         try:
-            library.load(path)
+            gpi_eval.load_set(path)
         except library.LibraryError as error:
             fail(f"config.gpi_eval.libraries {name}: {error}")
     episodes = config.gpi_eval.num_episodes

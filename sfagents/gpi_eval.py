@@ -29,24 +29,32 @@ def fig6_tasks(angles_deg=ANGLES_DEG) -> np.ndarray:
     return np.clip(w, -1000.0, 1000.0).astype(np.float32)
 
 
+def load_set(spec: str) -> library.Library:
+    """A policy set from `path` (one saved library) or `path+path+...` (a library grown by
+    adding the members of the others, in order: SPEC section 4.5)."""
+    return library.load_grown(spec.split("+"))
+
+
 def evaluate_sets(
     libraries: dict[str, str], num_episodes: int, seed: int, workdir: str, figure: str
 ) -> dict:
     """Evaluates each named library on w3 and the 19 tasks; writes results.json and a polar PNG.
 
-    Returns per set: `w3` (mean, sem, n_seeds over seeds of the per-seed mean
-    return), `tasks` (19 such entries, in ANGLES_DEG order) and `task_means`.
+    `libraries` maps a set's name to `load_set`'s spec. Returns per set: `w3`
+    (mean, sem, n_seeds over seeds of the per-seed mean return), `tasks` (19
+    such entries, in ANGLES_DEG order) and `task_means`.
     """
     tasks = np.concatenate([np.asarray([W3], np.float32), fig6_tasks()])
     results = {"angles_deg": list(ANGLES_DEG), "num_episodes": num_episodes, "sets": {}}
     for i, (name, path) in enumerate(libraries.items()):
-        lib = library.load(path)
+        lib = load_set(path)
         key = jax.random.fold_in(jax.random.key(seed), i)
         returns = library.evaluate(lib, tasks, key, num_episodes)  # [S, K, N]
         per_seed = returns.mean(axis=-1)  # [S, K]
         entries = [metrics.mean_sem(per_seed[:, k]) for k in range(tasks.shape[0])]
         results["sets"][name] = {
-            "library": os.path.abspath(path),
+            "library": "+".join(os.path.abspath(p) for p in path.split("+")),
+            "policies": lib.policies.tolist(),
             "w3": entries[0],
             "tasks": entries[1:],
             "task_means": [e["mean"] for e in entries[1:]],

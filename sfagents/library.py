@@ -146,24 +146,29 @@ def evaluate(
     members = [(m.params, _net(m)) for m in library.members]
 
     def one_seed(params_list, key):
-        def policy_for(w):
+        def gpi_return(w, key):
             def policy(obs, _):
                 out = [net.apply(p, obs) for p, (_, net) in zip(params_list, members, strict=True)]
                 return gpi.gpi_action(jnp.concatenate(out, axis=-3), w), ()
 
-            return policy
+            return actor.evaluate(policy, env, key, num_episodes, w=None if env_reward else w)
 
-        keys = jax.random.split(key, tasks.shape[0])
-        return jax.lax.map(
-            lambda wk: actor.evaluate(
-                policy_for(wk[0]), env, wk[1], num_episodes, w=None if env_reward else wk[0]
-            ),
-            (tasks, keys),
-        )
+        # The tasks share the seed's parameters: one batch of K x N episodes (plain matmuls).
+        return jax.vmap(gpi_return)(tasks, jax.random.split(key, tasks.shape[0]))
 
     keys = jax.random.split(key, library.num_seeds)
     params = [p for p, _ in members]
-    return np.asarray(jax.jit(jax.vmap(one_seed))(params, keys))
+    # Seeds one after another (their parameters differ; a vmap would batch the matmuls).
+    run = jax.jit(lambda params, keys: jax.lax.map(lambda a: one_seed(*a), (params, keys)))
+    return np.asarray(run(params, keys))
+
+
+def load_grown(paths) -> Library:
+    """The library at paths[0] grown with the members of the libraries at paths[1:] (`add`)."""
+    grown = load(paths[0])
+    for path in paths[1:]:
+        grown = add(grown, load(path))
+    return grown
 
 
 # -- disk ----------------------------------------------------------------------------------
