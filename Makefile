@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python -m launch.demo
+	$(BIN)/python -m launch.reproduce --scale=quick --workdir=runs/reproduce_quick
 
 test: $(STAMP)
 	$(BIN)/ruff check .

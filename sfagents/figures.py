@@ -75,6 +75,7 @@ def fig5(
     key: str = "eval_return",
     max_x: float | None = None,
     title: str = "Fig. 5: task w3 = [1, -1]",
+    xscale: str = "linear",
 ) -> str:
     """Fig. 5A/5B: curves of GPI with a regressed w (name -> run dir), optionally Q-learning,
     and the GPI-with-the-true-w3 line; `max_x` clips the x axis (5B: the first episodes)."""
@@ -84,5 +85,5 @@ def fig5(
         keep = cx <= max_x if max_x is not None else np.ones_like(cx, bool)
         curves[name] = (cx[keep], mean[keep], sem[keep])
     hlines = {"GPE + GPI, true w3": true_w} if true_w else None
-    plots.learning_curves(out_path, curves, hlines, xlabel=x, title=title)
+    plots.learning_curves(out_path, curves, hlines, xlabel=x, title=title, xscale=xscale)
     return out_path

@@ -52,11 +52,13 @@ def learning_curves(
     hlines: Mapping[str, tuple[float, float]] | None = None,
     xlabel: str = "transitions",
     title: str = "",
+    xscale: str = "linear",
 ) -> None:
     """Mean curves with one standard error shaded.
 
     Args:
       curves: name -> (x, mean, sem). hlines: name -> (mean, sem), drawn dashed.
+      xscale: "linear" or "log" (Fig. 5A spans 50 to 10^6 transitions).
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4))
@@ -68,6 +70,7 @@ def learning_curves(
         color = f"C{len(curves) + i}"
         ax.axhline(mean, linestyle="--", label=name, color=color)
         ax.axhspan(mean - sem, mean + sem, color=color, alpha=0.1)
+    ax.set_xscale(xscale)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("average sum of rewards")
     ax.set_title(title)

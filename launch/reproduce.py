@@ -1,0 +1,121 @@
+"""One command reproduces the paper: every run the chosen figures need, then one report.
+
+  python -m launch.reproduce --scale=quick|full --workdir=DIR [--figures=5a,5b,6a,6b,7]
+
+Runs go to DIR/runs/<name> (each an ordinary `launch.main` run, its log in
+DIR/logs/<name>.log); finished runs are reused and unfinished ones resume, so
+rerunning after a stop (Ctrl-C, a crash) picks up where it left off. Then it
+writes DIR/REPORT.md, DIR/results.json and the figures' PNGs beside them.
+`--jobs` runs that many at a time (default: one per core, each on
+`--devices` CPU devices, default cores / jobs): compilation is single-threaded,
+so two runs side by side keep both cores busy. Which runs serve which figure,
+and what each scale changes: sfagents/reproduce.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import sys
+import time
+
+from absl import app, flags
+
+_SCALE = flags.DEFINE_string("scale", "quick", "full (SPEC budgets, 10 seeds), quick or tiny.")
+_WORKDIR = flags.DEFINE_string("workdir", None, "Directory of the runs and the report.")
+_FIGURES = flags.DEFINE_string("figures", "5a,5b,6a,6b,7", "Comma-separated figures.")
+_JOBS = flags.DEFINE_integer("jobs", 0, "Runs at a time (0: one per core).")
+_DEVICES = flags.DEFINE_integer("devices", 0, "CPU devices per run (0: cores / jobs).")
+
+
+def fail(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _check_scale(workdir: str, scale: str) -> None:
+    """A directory holds one scale's runs: mixing them would mix budgets in one report."""
+    path = os.path.join(workdir, "plan.json")
+    if os.path.exists(path):
+        with open(path) as f:
+            old = json.load(f)["scale"]
+        if old != scale:
+            fail(
+                f"--workdir={workdir} holds a reproduction at --scale={old}; pass --scale={old} "
+                "to resume it or another --workdir"
+            )
+
+
+def _interrupt(signum, _frame):
+    raise KeyboardInterrupt(signum)
+
+
+def main(argv):
+    del argv
+    from sfagents import metrics, reproduce
+
+    workdir = _WORKDIR.value
+    if not workdir:
+        fail("--workdir is required: the directory of the runs and the report")
+    cores = os.cpu_count() or 1
+    jobs = _JOBS.value or cores
+    if jobs < 1 or _DEVICES.value < 0:
+        fail(f"--jobs={jobs} and --devices={_DEVICES.value} are invalid: allowed ints >= 1")
+    devices = _DEVICES.value or max(1, cores // jobs)
+    wanted = tuple(f.strip().lower() for f in _FIGURES.value.split(",") if f.strip())
+    runs = os.path.abspath(os.path.join(workdir, "runs"))
+    try:
+        plan = reproduce.plan(_SCALE.value, wanted, runs)
+    except reproduce.ReproduceError as error:
+        fail(str(error))
+    _check_scale(workdir, _SCALE.value)
+    os.makedirs(workdir, exist_ok=True)
+    metrics.write_json(
+        os.path.join(workdir, "plan.json"),
+        {"scale": _SCALE.value, "jobs": [j.name for j in plan], "figures": list(wanted)},
+    )
+    timings_path = os.path.join(workdir, "timings.json")
+    earlier = {}
+    if os.path.exists(timings_path):
+        with open(timings_path) as f:
+            earlier = json.load(f)
+    signal.signal(signal.SIGTERM, _interrupt)
+    start = time.time()
+    print(f"{len(plan)} runs in {runs}, {jobs} at a time, {devices} device(s) each")
+    try:
+        timings = reproduce.run_jobs(
+            plan, runs, os.path.join(workdir, "logs"), parallel=jobs, devices=devices
+        )
+    except reproduce.ReproduceError as error:
+        fail(str(error))
+    except KeyboardInterrupt:
+        print("stopped; rerun the same command to resume", file=sys.stderr)
+        return 130
+    timings = {
+        name: earlier.get(name, t) if t["status"] == "reused" else t for name, t in timings.items()
+    }
+    metrics.write_json(timings_path, {**earlier, **timings})
+    results = reproduce.collect(runs, wanted)
+    results["meta"] = {
+        "scale": _SCALE.value,
+        "figures": list(wanted),
+        "wall_s": round(time.time() - start, 2),
+        "machine": f"{platform.machine()}, {cores} cores, {platform.system()}",
+        "python": platform.python_version(),
+    }
+    metrics.write_json(os.path.join(workdir, "results.json"), results)
+    reproduce.draw(runs, workdir, wanted)
+    text = reproduce.report(results, plan, timings, _SCALE.value, runs)
+    from sfagents import atomic
+
+    path = os.path.join(workdir, "REPORT.md")
+    with atomic.replace(path, ".md.tmp") as tmp, open(tmp, "w") as f:
+        f.write(text + "\n")
+    print(f"report: {os.path.abspath(path)} ({time.time() - start:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    app.run(main)

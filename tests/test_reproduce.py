@@ -1,0 +1,145 @@
+"""The one-command reproduction: its plan, its scheduler's failures, its numbers, end to end."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+
+from sfagents import metrics, reproduce
+from tests.launcher import ROOT
+
+
+def _reproduce(*args, timeout=600):
+    return subprocess.run(
+        [sys.executable, "-m", "launch.reproduce", *args],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=ROOT),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_plan_orders_runs_after_what_they_need():
+    for scale in reproduce.SCALES:
+        jobs = reproduce.plan(scale)
+        seen = set()
+        for job in jobs:
+            assert set(job.needs) <= seen, (scale, job.name)
+            seen.add(job.name)
+        assert len(seen) == len(jobs)
+
+
+def test_plan_for_one_figure_brings_its_dependencies_only():
+    names = [j.name for j in reproduce.plan("quick", ("7",))]
+    assert names == ["sf_12", "dqn_more_abundant", "omega"]
+    names = {j.name for j in reproduce.plan("quick", ("6b",))}
+    assert names == {"sf_1", "sf_2", "sf_3", "sf_4", "sf_5", "gpi_6b"}
+
+
+def test_full_scale_keeps_the_spec_budgets():
+    jobs = {j.name: j for j in reproduce.plan("full")}
+    for job in jobs.values():
+        assert not any(o.startswith("train.num_episodes=") for o in job.overrides) or (
+            job.name == "regress_w"
+        ), job.name
+        if job.config.startswith(("dqn", "sf_library", "omega", "regress", "phi")):
+            assert "num_seeds=10" in job.overrides, job.name
+
+
+@pytest.mark.parametrize(
+    "scale,figures",
+    [("huge", ("5a",)), ("quick", ("5c",)), ("quick", ())],
+)
+def test_plan_rejects_bad_arguments(scale, figures):
+    with pytest.raises(reproduce.ReproduceError, match="is invalid: allowed"):
+        reproduce.plan(scale, figures)
+
+
+def test_transitions_to_reach_counts_each_seed_first_crossing(tmp_path):
+    rows = [
+        {"transitions": 100, "eval_return": [1.0, 0.0, 0.0]},
+        {"transitions": 200, "eval_return": [3.0, 2.5, 0.0]},
+        {"transitions": 300, "eval_return": [1.0, 2.0, 1.0]},
+    ]
+    metrics.write_rows(os.path.join(tmp_path, "metrics.jsonl"), rows)
+    got = reproduce.transitions_to_reach(str(tmp_path), 2.0)
+    # Seeds reach 2.0 at 200 and 200; the third never does and counts as its last point, 300.
+    assert got["mean"] == pytest.approx(700 / 3)
+    assert got["n_reached"] == 2 and got["n_seeds"] == 3
+    assert got["seed_mean_curve"] is None  # the mean curve peaks at 5.5 / 3 < 2
+    assert reproduce.transitions_to_reach(str(tmp_path), 1.8)["seed_mean_curve"] == 200
+
+
+def test_a_failed_run_stops_the_schedule_and_names_itself(tmp_path):
+    bad = reproduce.Job("bad", "dqn_w3.py", ("num_seeds=0",))
+    after = reproduce.Job("after", "dqn_w3.py", ("num_seeds=1",), needs=("bad",))
+    with pytest.raises(reproduce.ReproduceError, match=r"job bad \(exit 2\).*num_seeds=0"):
+        reproduce.run_jobs([bad, after], str(tmp_path / "runs"), str(tmp_path / "logs"))
+    assert not os.path.exists(tmp_path / "runs" / "after")
+
+
+def _finite_numbers(node, path="results"):
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _finite_numbers(value, f"{path}.{key}")
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            yield from _finite_numbers(value, f"{path}[{i}]")
+    elif isinstance(node, int | float) and not isinstance(node, bool):
+        yield path, node
+
+
+def test_tiny_reproduction_end_to_end_then_reuses_every_run(tmp_path):
+    workdir = str(tmp_path / "repro")
+    first = _reproduce("--scale=tiny", f"--workdir={workdir}")
+    assert first.returncode == 0, first.stderr[-2000:] + first.stdout[-2000:]
+    with open(os.path.join(workdir, "results.json")) as f:
+        results = json.load(f)
+    want = {
+        "fig5a": ["dqn_final", "gpi_true_w", "regressed_w_final", "dqn_transitions_to_reach_gpi"],
+        "fig5b": ["true_phi", "learned_phi_2", "learned_phi_3", "learned_phi_4"],
+        "fig6a": ["Pi12", "Pi34", "Pi5"],
+        "fig6b": ["Pi4", "Pi42", "Pi425", "Pi4251", "Pi42513"],
+        "fig7": ["omega", "dqn", "fixed_w"],
+    }
+    for figure, keys in want.items():
+        for key in keys:
+            assert key in results[figure], (figure, key)
+    for key in ("dqn_final", "gpi_true_w", "regressed_w_final", "dqn_transitions_to_reach_gpi"):
+        assert set(results["fig5a"][key]) >= {"mean", "sem", "n_seeds"}
+    for name in want["fig6a"] + want["fig6b"]:
+        sets = results["fig6a"] if name in results["fig6a"] else results["fig6b"]
+        assert len(sets[name]) == 19
+        assert [p["angle_deg"] for p in sets[name]] == list(range(-90, 181, 15))
+    for name in want["fig5b"]:
+        curve = results["fig5b"][name]
+        assert curve and all({"episodes", "mean", "sem", "n_seeds"} <= set(p) for p in curve)
+    assert set(results["fig7"]["fixed_w"]) == {"1,1", "1,0", "1,-1"}
+    assert set(results["fig7"]["omega"]["final"]) == {"mean", "sem", "n_seeds"}
+    numbers = list(_finite_numbers(results))
+    assert numbers and all(math.isfinite(v) for _, v in numbers), [
+        p for p, v in numbers if not math.isfinite(v)
+    ]
+    report = open(os.path.join(workdir, "REPORT.md")).read()
+    for figure in ("5a", "5b", "6a", "6b", "7"):
+        png = os.path.join(workdir, f"fig{figure}.png")
+        assert os.path.getsize(png) > 1000, png
+        assert f"(fig{figure}.png)" in report
+    assert "| dqn_w3 |" in report and "more than 70%" in report
+
+    again = _reproduce("--scale=tiny", f"--workdir={workdir}", timeout=120)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "started" not in again.stdout  # every run was finished: nothing retrains
+    with open(os.path.join(workdir, "results.json")) as f:
+        rerun = json.load(f)
+    results.pop("meta"), rerun.pop("meta")
+    assert rerun == results
+
+    other = _reproduce("--scale=quick", f"--workdir={workdir}", timeout=60)
+    assert other.returncode == 2
+    assert other.stderr.strip().count("\n") == 0
+    assert "--scale=tiny" in other.stderr
