@@ -7,6 +7,7 @@ Seeds of a run are a leading array axis, sharded over a 1-D mesh named
 from __future__ import annotations
 
 import jax
+import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 SEEDS = "seeds"
@@ -36,3 +37,29 @@ def per_seed(mesh: Mesh) -> NamedSharding:
 
 def replicated(mesh: Mesh) -> NamedSharding:
     return NamedSharding(mesh, PartitionSpec())
+
+
+def global_mesh(num_slots: int) -> Mesh:
+    """A mesh over every device of every process (a sweep group; `num_slots` must be a
+    multiple of their number). Devices are ordered by process, so each process holds one
+    contiguous block of the slots."""
+    devices = jax.devices()
+    if num_slots % len(devices):
+        raise ValueError(f"{num_slots} slots do not divide over {len(devices)} devices")
+    return Mesh(devices, (SEEDS,))
+
+
+def put(x, sharding: NamedSharding) -> jax.Array:
+    """A host array (the same on every process) placed with `sharding`; each process
+    supplies the blocks its own devices hold, so it works when the mesh spans processes."""
+    x = np.asarray(x)
+    return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index])
+
+
+def to_host(tree):
+    """Every leaf as a whole numpy array on every process (gathered when it spans processes)."""
+    if jax.process_count() == 1:
+        return jax.tree.map(np.asarray, jax.device_get(tree))
+    from jax.experimental import multihost_utils
+
+    return jax.tree.map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))

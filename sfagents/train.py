@@ -110,6 +110,48 @@ class SeedState(NamedTuple):
     ema: jax.Array
 
 
+class Slots(NamedTuple):
+    """What tells the slots of a trainer's seeds axis apart (host arrays, one entry per slot).
+
+    A single run's slots are its seeds (`slots_of`); a sweep group's are every
+    (member, seed) pair of its members, each slot exactly as that member's own
+    run would have it.
+
+    Attributes:
+      seed: uint32 [S]; the slot's PRNG seed (`config.seed` + its index).
+      index: int32 [S]; the slot's position within its run (agents built on a
+        library pick the library seed by it).
+      final_seed: int32 [S]; the run's `config.seed` + 10**6, which keys the
+        final evaluation (folded with `index`).
+      hypers: name -> float32 [S]; hyperparameters that differ between slots
+        (`TRACED_HYPERS`), traced instead of baked into the program. Empty for a
+        single run, whose values are the settings' constants.
+    """
+
+    seed: np.ndarray
+    index: np.ndarray
+    final_seed: np.ndarray
+    hypers: dict
+
+
+# Hyperparameters that may differ between the slots of one trainer: config field -> how a
+# slot's value replaces the settings' constant. They change no shape, so one program runs all.
+TRACED_HYPERS = ("learner.learning_rate", "actor.epsilon")
+
+
+def slots_of(s: Settings) -> Slots:
+    """The slots of one run: its `num_seeds` seeds, seeded `seed + i`."""
+    return Slots(
+        seed=np.arange(s.seed, s.seed + s.num_seeds, dtype=np.uint32),
+        index=np.arange(s.num_seeds, dtype=np.int32),
+        final_seed=np.full(s.num_seeds, s.seed + FINAL_EVAL_SEED_OFFSET, np.int32),
+        hypers={},
+    )
+
+
+FINAL_EVAL_SEED_OFFSET = 10**6
+
+
 class TrainState(NamedTuple):
     """Attributes:
     seeds: `SeedState` with leading [S], sharded over the seeds axis.
@@ -131,12 +173,18 @@ def ema_update(ema: jax.Array, returns: jax.Array, decay: float = EMA_DECAY) -> 
 class Trainer:
     """The jitted pieces of a run, built once from its settings."""
 
-    def __init__(self, settings: Settings, mesh=None):
+    def __init__(self, settings: Settings, mesh=None, slots: Slots | None = None):
+        """`slots` default to the settings' seeds; a sweep group passes its members' slots
+        (their number must be a multiple of the mesh's size)."""
         self.settings = s = settings
+        self.slots = slots if slots is not None else slots_of(s)
+        self.num_slots = len(self.slots.seed)
         self.agent = AGENTS[s.agent](s)
-        self.mesh = mesh or parallel.seed_mesh(s.num_seeds, s.num_devices)
+        self.mesh = mesh or parallel.seed_mesh(self.num_slots, s.num_devices)
         self.num_traces = 0
         self._chunk = jax.jit(self._chunk_fn, donate_argnums=0)
+        per_seed = parallel.per_seed(self.mesh)
+        self._hypers = {k: parallel.put(v, per_seed) for k, v in self.slots.hypers.items()}
 
     # -- state -----------------------------------------------------------------------------
     def _init_seed(self, seed: jax.Array, index: jax.Array) -> SeedState:
@@ -163,16 +211,21 @@ class Trainer:
             ema=jnp.zeros((), jnp.float32),
         )
 
-    def init(self) -> TrainState:
-        """The initial state, placed on the mesh (seeds sharded, clock replicated)."""
-        s = self.settings
-        seeds = jnp.arange(s.seed, s.seed + s.num_seeds, dtype=jnp.uint32)
-        state = TrainState(
-            seeds=jax.jit(jax.vmap(self._init_seed))(seeds, jnp.arange(s.num_seeds)),
+    def _init_fn(self, seeds: jax.Array, index: jax.Array) -> TrainState:
+        return TrainState(
+            seeds=jax.vmap(self._init_seed)(seeds, index),
             env_steps=jnp.zeros((), jnp.int32),
             num_evals=jnp.zeros((), jnp.int32),
         )
-        return jax.device_put(state, self.shardings(state))
+
+    def init(self) -> TrainState:
+        """The initial state, placed on the mesh (seeds sharded, clock replicated); computed
+        where it lives, so it also builds a state that spans processes."""
+        per_seed = parallel.per_seed(self.mesh)
+        seeds = parallel.put(self.slots.seed, per_seed)
+        index = parallel.put(self.slots.index, per_seed)
+        shardings = self.shardings(jax.eval_shape(self._init_fn, seeds, index))
+        return jax.jit(self._init_fn, out_shardings=shardings)(seeds, index)
 
     def shardings(self, state: TrainState) -> PyTree:
         per_seed = parallel.per_seed(self.mesh)
@@ -182,8 +235,12 @@ class Trainer:
         )
 
     # -- the chunk -------------------------------------------------------------------------
-    def _seed_chunk(self, seed: SeedState, env_steps: jax.Array):
+    def _seed_chunk(self, seed: SeedState, env_steps: jax.Array, hypers: dict):
         s, agent = self.settings, self.agent
+        cfg = s.learner._replace(
+            learning_rate=hypers.get("learner.learning_rate", s.learner.learning_rate)
+        )
+        epsilon = hypers.get("actor.epsilon", s.epsilon)
         T, E, U = s.unroll_length, s.num_envs, s.updates_per_eval
         key, key_train, key_eval = jax.random.split(seed.key, 3)
 
@@ -192,10 +249,10 @@ class Trainer:
             k, t = inputs
             key_roll, key_update = jax.random.split(k)
             actor_state, transitions, stats = actor.rollout(
-                agent, s.env, learner_state.params, actor_state, key_roll, t, T, s.epsilon
+                agent, s.env, learner_state.params, actor_state, key_roll, t, T, epsilon
             )
             batch = jax.tree.map(lambda x: x.reshape(T * E, *x.shape[2:]), transitions)
-            learner_state, m = learner.update(agent, s.learner, learner_state, batch, key_update)
+            learner_state, m = learner.update(agent, cfg, learner_state, batch, key_update)
             return (learner_state, actor_state), (m, stats)
 
         clock = env_steps + T * jnp.arange(U, dtype=jnp.int32)
@@ -227,27 +284,35 @@ class Trainer:
         )
 
     def final_evaluation(self, state: TrainState) -> np.ndarray:
-        """`final_eval_episodes` greedy episodes per seed with the final parameters: [S, N].
+        """`final_eval_episodes` greedy episodes per slot with the final parameters: [S, N].
 
-        Keyed by the run's seed alone, so a resumed run scores exactly the same.
+        Keyed by the slot's run seed and index alone, so a resumed run scores exactly the
+        same, and so does a slot of a sweep group.
         """
         s = self.settings
-        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(s.seed + 10**6), i))(
-            jnp.arange(s.num_seeds)
-        )
-        fn = jax.jit(jax.vmap(lambda p, k: self._evaluate(p, k, s.final_eval_episodes)))
-        return np.asarray(fn(state.seeds.learner.params, keys))
+        per_seed = parallel.per_seed(self.mesh)
+        base = parallel.put(self.slots.final_seed, per_seed)
+        index = parallel.put(self.slots.index, per_seed)
 
-    def _chunk_fn(self, state: TrainState):
+        def one(params, base, i):
+            key = jax.random.fold_in(jax.random.key(base), i)
+            return self._evaluate(params, key, s.final_eval_episodes)
+
+        returns = jax.jit(jax.vmap(one))(state.seeds.learner.params, base, index)
+        return parallel.to_host(returns)
+
+    def _chunk_fn(self, state: TrainState, hypers: dict):
         self.num_traces += 1  # runs at trace time only: counts compilations
-        seeds, row = jax.vmap(self._seed_chunk, in_axes=(0, None))(state.seeds, state.env_steps)
+        seeds, row = jax.vmap(self._seed_chunk, in_axes=(0, None, 0))(
+            state.seeds, state.env_steps, hypers
+        )
         s = self.settings
         ticks = s.unroll_length * s.updates_per_eval
         return TrainState(seeds, state.env_steps + ticks, state.num_evals + 1), row
 
     def chunk(self, state: TrainState) -> tuple[TrainState, dict]:
-        """One evaluation interval of training for every seed; donates `state`."""
-        return self._chunk(state)
+        """One evaluation interval of training for every slot; donates `state`."""
+        return self._chunk(state, self._hypers)
 
 
 # -- the run -------------------------------------------------------------------------------
@@ -265,51 +330,77 @@ class Stop(Exception):
         self.signum = signum
 
 
+class Output(NamedTuple):
+    """A run directory fed by a contiguous block of a trainer's slots.
+
+    Attributes:
+      settings: the run's own settings (its seed and num_seeds among them).
+      workdir: its directory, already holding its `config.json`.
+      start: its first slot in the trainer.
+    """
+
+    settings: Settings
+    workdir: str
+    start: int = 0
+
+    @property
+    def slots(self) -> slice:
+        return slice(self.start, self.start + self.settings.num_seeds)
+
+
 def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
     """Trains (or resumes) the run in `workdir` to the end; returns and writes results.json.
 
     `workdir` must already hold the run's `config.json` (the launcher writes it).
     """
-    s = settings
+    checkpoints = os.path.join(workdir, "checkpoints")
+    return run_outputs(Trainer(settings), [Output(settings, workdir)], checkpoints, progress)[0]
+
+
+def run_outputs(
+    trainer: Trainer, outputs: list[Output], checkpoint_dir: str, progress: bool = True
+) -> list[dict]:
+    """Trains (or resumes) every slot of `trainer` to the end, writing each output's rows,
+    results.json and exports; returns the outputs' results.
+
+    One checkpoint in `checkpoint_dir` holds every slot. When the trainer's mesh spans
+    processes, every process runs this (checkpoints are collective) and process 0 alone
+    writes the outputs' files, from rows gathered to it.
+    """
+    s = trainer.settings
     start = time.time()
-    trainer = Trainer(s)
-    ckpt = checkpointing.Checkpointer(os.path.join(workdir, "checkpoints"), keep=s.checkpoint_keep)
-    rows_path = os.path.join(workdir, "metrics.jsonl")
+    writer = jax.process_index() == 0
+    ckpt = checkpointing.Checkpointer(checkpoint_dir, keep=s.checkpoint_keep)
     state = trainer.init()
     restored = ckpt.restore_latest(state)
     if restored is not None:
         _, state = restored
     done_evals = int(state.num_evals)
-    rows = metrics.read_rows(rows_path)[:done_evals]
-    if len(rows) != done_evals:
-        raise RunError(
-            f"{rows_path} holds {len(rows)} complete rows but the checkpoint is at evaluation "
-            f"{done_evals}; delete the run directory or pass --restart"
-        )
-    metrics.write_rows(rows_path, rows)
-    elapsed0 = rows[-1]["elapsed_s"] if rows else 0.0
+    elapsed0 = [_resume_rows(out.workdir, done_evals, writer) for out in outputs][0]
 
     stop: list[int] = []
     handlers = {sig: signal.signal(sig, lambda n, _f: stop.append(n)) for sig in _STOP_SIGNALS}
     bar = tqdm.tqdm(
-        total=s.total_transitions * s.num_seeds,
-        initial=done_evals * s.transitions_per_eval * s.num_seeds,
+        total=s.total_transitions * trainer.num_slots,
+        initial=done_evals * s.transitions_per_eval * trainer.num_slots,
         unit="tr",
         unit_scale=True,
-        disable=not progress,
+        disable=not (progress and writer),
         desc="transitions (all seeds)",
     )
     try:
         for evals in range(done_evals + 1, s.num_evals + 1):
             state, row = trainer.chunk(state)
-            row = {k: np.asarray(v).tolist() for k, v in jax.device_get(row).items()}
-            row.update(
-                transitions=evals * s.transitions_per_eval,
-                episodes=evals * s.eval_every_episodes,
-                elapsed_s=elapsed0 + time.time() - start,
-            )
-            metrics.append_row(rows_path, row)
-            bar.update(s.transitions_per_eval * s.num_seeds)
+            row = parallel.to_host(row)
+            shared = {
+                "transitions": evals * s.transitions_per_eval,
+                "episodes": evals * s.eval_every_episodes,
+                "elapsed_s": elapsed0 + time.time() - start,
+            }
+            for out in outputs if writer else ():
+                own = {k: v[out.slots].tolist() for k, v in row.items()}
+                metrics.append_row(os.path.join(out.workdir, "metrics.jsonl"), {**own, **shared})
+            bar.update(s.transitions_per_eval * trainer.num_slots)
             if evals % s.checkpoint_every_evals == 0 or evals == s.num_evals or stop:
                 ckpt.save(evals, state)
             if stop:
@@ -319,10 +410,44 @@ def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
         ckpt.close()
-    rows = metrics.read_rows(rows_path)
-    final = rows[-1]
-    final_returns = trainer.final_evaluation(state).mean(axis=-1)  # per seed
-    results = {
+    final_returns = trainer.final_evaluation(state).mean(axis=-1)  # per slot
+    params = parallel.to_host(state.seeds.learner.params) if _exports(outputs) else None
+    all_results = []
+    for out in outputs:
+        results = _results(out, final_returns[out.slots])
+        export = EXPORTS.get(out.settings.agent)
+        if writer and export is not None:
+            export(out.settings, jax.tree.map(lambda x, o=out: x[o.slots], params), out.workdir)
+        if writer:
+            metrics.write_json(os.path.join(out.workdir, "results.json"), results)
+        all_results.append(results)
+    return all_results
+
+
+def _resume_rows(workdir: str, done_evals: int, writer: bool) -> float:
+    """Cuts `workdir`'s metric rows back to the checkpoint's; returns the last row's
+    elapsed_s (0 at the start). Rows beyond the checkpoint were written after it."""
+    rows_path = os.path.join(workdir, "metrics.jsonl")
+    rows = metrics.read_rows(rows_path)[:done_evals]
+    if len(rows) != done_evals:
+        raise RunError(
+            f"{rows_path} holds {len(rows)} complete rows but the checkpoint is at evaluation "
+            f"{done_evals}; delete the run directory or pass --restart"
+        )
+    if writer:
+        metrics.write_rows(rows_path, rows)
+    return rows[-1]["elapsed_s"] if rows else 0.0
+
+
+def _exports(outputs: list[Output]) -> bool:
+    return any(out.settings.agent in EXPORTS for out in outputs)
+
+
+def _results(out: Output, final_returns: np.ndarray) -> dict:
+    """results.json of one output from its metric rows and its final returns [num_seeds]."""
+    s = out.settings
+    final = metrics.read_rows(os.path.join(out.workdir, "metrics.jsonl"))[-1]
+    return {
         "final_eval": {
             **metrics.mean_sem(final_returns),
             "per_seed": final_returns.tolist(),
@@ -336,16 +461,11 @@ def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
         "num_seeds": s.num_seeds,
         "wall_s": final["elapsed_s"],
     }
-    export = EXPORTS.get(s.agent)
-    if export is not None:
-        export(s, state, workdir)
-    metrics.write_json(os.path.join(workdir, "results.json"), results)
-    return results
 
 
-def export_sf_library(s: Settings, state: TrainState, workdir: str) -> None:
-    """Saves a finished SF run's networks as `workdir/library` (SPEC section 4.5)."""
-    params = jax.device_get(state.seeds.learner.params)
+def export_sf_library(s: Settings, params: PyTree, workdir: str) -> None:
+    """Saves a finished SF run's networks (host params with a leading [S]) as
+    `workdir/library` (SPEC section 4.5)."""
     member = library.make_member(
         params["sf"] if s.sf_features else params,
         s.policies,
@@ -361,9 +481,10 @@ def export_sf_library(s: Settings, state: TrainState, workdir: str) -> None:
 FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
 
 
-def export_fixed_w(s: Settings, state: TrainState, workdir: str) -> None:
+def export_fixed_w(s: Settings, params: PyTree, workdir: str) -> None:
     """An omega run's baselines: GPI with each fixed w of FIXED_W on the run's task, scored
     by the task's reward (100 episodes per library seed), as `workdir/fixed_w.json`."""
+    del params  # the baselines need only the library
     lib = library.load(s.omega_library)
     key = jax.random.fold_in(jax.random.key(s.seed), 7)
     returns = library.evaluate(lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True)
@@ -375,7 +496,8 @@ def export_fixed_w(s: Settings, state: TrainState, workdir: str) -> None:
     metrics.write_json(os.path.join(workdir, "fixed_w.json"), out)
 
 
-# Agent name -> what a finished run leaves behind besides results.json.
+# Agent name -> what a finished run leaves behind besides results.json, from its settings,
+# its final parameters (host arrays, leading [S]) and its directory.
 EXPORTS = {"sf": export_sf_library, "omega": export_fixed_w}
 
 
