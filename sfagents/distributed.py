@@ -23,6 +23,7 @@ the watchdog's clear message comes first.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
@@ -98,16 +99,48 @@ def initialize(cluster: Cluster, timeout: float) -> Watchdog:
 
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     auto = cluster.coordinator is None
-    jax.distributed.initialize(
-        coordinator_address=cluster.coordinator,
-        num_processes=None if auto else cluster.num_processes,
-        process_id=None if auto else cluster.process_id,
-        heartbeat_timeout_seconds=int(timeout) + 30,
-        shutdown_timeout_seconds=max(int(timeout), 1),
-    )
+    with _fatal_errors_reported():
+        jax.distributed.initialize(
+            coordinator_address=cluster.coordinator,
+            num_processes=None if auto else cluster.num_processes,
+            process_id=None if auto else cluster.process_id,
+            heartbeat_timeout_seconds=int(timeout) + 30,
+            shutdown_timeout_seconds=max(int(timeout), 1),
+        )
     watchdog = Watchdog(_client(), jax.process_index(), jax.process_count(), timeout)
     watchdog.start()
     return watchdog
+
+
+@contextlib.contextmanager
+def _fatal_errors_reported():
+    """While JAX connects, its client gets our handler for the errors its coordination
+    service reports (a dead coordinator, a peer it declared dead): by default the C++
+    client aborts with a stack trace; ours prints one line and exits EXIT_PEER_LOST.
+    `jax.distributed.initialize` has no argument for it, hence the patch of its factory."""
+    from jax._src.lib import _jax
+
+    factory = _jax.get_distributed_runtime_client
+
+    def with_handler(*args, **kwargs):
+        return factory(*args, missed_heartbeat_callback=_service_error, **kwargs)
+
+    _jax.get_distributed_runtime_client = with_handler
+    try:
+        yield
+    finally:
+        _jax.get_distributed_runtime_client = factory
+
+
+def _service_error(status) -> None:
+    import jax
+
+    text = " ".join(str(status).split())[:300]
+    lost(
+        f"process {jax.process_index()}: the JAX distributed service reports a fatal error "
+        f"({text}); a peer process or the coordinator died. Rerun the same command on every "
+        "process to resume from the last checkpoint"
+    )
 
 
 def _client():
