@@ -1,19 +1,47 @@
-"""Runs the launcher (`python -m launch.main`) as a subprocess from the repository root."""
+"""Runs the launchers (`python -m launch.main`, `launch.sweep`) as subprocesses from the
+repository root."""
 
 import os
+import pathlib
 import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def launch(*args, timeout: int = 300) -> subprocess.CompletedProcess:
+def environment(cpu_devices: int | None = None) -> dict:
+    """This process's environment with the repository on the path; `cpu_devices` replaces
+    the CPU device count that conftest.py puts in XLA_FLAGS."""
     env = dict(os.environ, PYTHONPATH=ROOT)
+    if cpu_devices is not None:
+        flags = [f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f]
+        env["XLA_FLAGS"] = " ".join(
+            [*flags, f"--xla_force_host_platform_device_count={cpu_devices}"]
+        )
+    return env
+
+
+def launch(*args, timeout: int = 300, module: str = "launch.main", env=None):
+    """Runs `python -m module args` to the end: a `subprocess.CompletedProcess`."""
     return subprocess.run(
-        [sys.executable, "-m", "launch.main", *args],
+        [sys.executable, "-m", module, *args],
         cwd=ROOT,
-        env=env,
+        env=env or environment(),
         capture_output=True,
         text=True,
         timeout=timeout,
     )
+
+
+def start(logs: pathlib.Path, *args, module: str = "launch.sweep", env=None) -> subprocess.Popen:
+    """`python -m module args` in the background, its output in `logs`.stdout / .stderr
+    (files: a pipe could fill and block it)."""
+    logs.parent.mkdir(parents=True, exist_ok=True)
+    with open(f"{logs}.stdout", "w") as out, open(f"{logs}.stderr", "w") as err:
+        return subprocess.Popen(
+            [sys.executable, "-m", module, *args],
+            cwd=ROOT,
+            env=env or environment(),
+            stdout=out,
+            stderr=err,
+        )
