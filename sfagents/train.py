@@ -401,10 +401,11 @@ def run_outputs(
                 own = {k: v[out.slots].tolist() for k, v in row.items()}
                 metrics.append_row(os.path.join(out.workdir, "metrics.jsonl"), {**own, **shared})
             bar.update(s.transitions_per_eval * trainer.num_slots)
-            if evals % s.checkpoint_every_evals == 0 or evals == s.num_evals or stop:
+            stopping = parallel.any_process(bool(stop))  # processes stop at the same chunk
+            if evals % s.checkpoint_every_evals == 0 or evals == s.num_evals or stopping:
                 ckpt.save(evals, state)
-            if stop:
-                raise Stop(stop[0])
+            if stopping:
+                raise Stop(stop[0] if stop else int(signal.SIGTERM))
     finally:
         bar.close()
         for sig, handler in handlers.items():

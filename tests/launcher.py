@@ -23,14 +23,8 @@ def environment(cpu_devices: int | None = None) -> dict:
 
 def launch(*args, timeout: int = 300, module: str = "launch.main", env=None):
     """Runs `python -m module args` to the end: a `subprocess.CompletedProcess`."""
-    return subprocess.run(
-        [sys.executable, "-m", module, *args],
-        cwd=ROOT,
-        env=env or environment(),
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+    argv, options = _process(module, args, env)
+    return subprocess.run(argv, **options, capture_output=True, text=True, timeout=timeout)
 
 
 def start(logs: pathlib.Path, *args, module: str = "launch.sweep", env=None) -> subprocess.Popen:
@@ -38,10 +32,9 @@ def start(logs: pathlib.Path, *args, module: str = "launch.sweep", env=None) -> 
     (files: a pipe could fill and block it)."""
     logs.parent.mkdir(parents=True, exist_ok=True)
     with open(f"{logs}.stdout", "w") as out, open(f"{logs}.stderr", "w") as err:
-        return subprocess.Popen(
-            [sys.executable, "-m", module, *args],
-            cwd=ROOT,
-            env=env or environment(),
-            stdout=out,
-            stderr=err,
-        )
+        argv, options = _process(module, args, env)
+        return subprocess.Popen(argv, **options, stdout=out, stderr=err)
+
+
+def _process(module: str, args, env) -> tuple[list[str], dict]:
+    return [sys.executable, "-m", module, *args], {"cwd": ROOT, "env": env or environment()}
