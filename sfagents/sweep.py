@@ -133,6 +133,11 @@ def _assign(c: ml_collections.ConfigDict, field: str, value) -> None:
             node = node[part]
         if not isinstance(node, ml_collections.ConfigDict) or leaf not in node:
             raise KeyError(field)
+        if isinstance(node[leaf], ml_collections.ConfigDict):
+            raise SweepError(
+                f"--sweep field {field!r} is a section of the config: allowed one of its "
+                f"fields, e.g. {field}.{next(iter(node[leaf].keys()))}"
+            )
         node[leaf] = value
     except KeyError:
         raise SweepError(

@@ -82,6 +82,10 @@ def test_unknown_fields_and_bad_values_fail_in_one_line():
         sweep.members(base, sweep.parse_axes(["learner.lr=[1]"]), AGENTS)
     with pytest.raises(sweep.SweepError, match="'seed.x' is not a field"):
         sweep.members(base, sweep.parse_axes(["seed.x=[1]"]), AGENTS)
+    with pytest.raises(sweep.SweepError, match="'network' is a section"):
+        sweep.members(base, sweep.parse_axes(["network=[1]"]), AGENTS)
+    with pytest.raises(sweep.SweepError, match="seed=0.5 is invalid"):
+        sweep.members(base, sweep.parse_axes(["seed=[0.5]"]), AGENTS)
     with pytest.raises(config.ConfigError, match=r"config.learner.learning_rate=-1.0 is invalid"):
         sweep.members(base, sweep.parse_axes(["learner.learning_rate=[1e-3,-1.0]"]), AGENTS)
 
