@@ -57,9 +57,9 @@ class Budget:
     """What a scale changes (None: the experiment config's own value, SPEC section 2)."""
 
     seeds: int
-    dqn_episodes: int | None  # Q-learning, Figs. 5A and 7 (config: 20,000)
+    dqn_episodes: int | None  # Q-learning on w3, Fig. 5A (config: 20,000)
     sf_episodes: int | None  # each SF run (config: max(20,000, 10,000 per policy))
-    omega_episodes: int | None  # Fig. 7 (config: 20,000)
+    fig7_episodes: int | None  # omega and Q-learning on "more abundant" (config: 20,000)
     regress_episodes: int  # the regressed w of Fig. 5A (its first 30 episodes are Fig. 5B's)
     regress_eval_episodes: int  # evaluation episodes after each training episode (5A and 5B)
     fig5b_episodes: int  # the learned features' regressed w (Fig. 5B shows 30 episodes)
@@ -75,7 +75,7 @@ SCALES = {
         seeds=10,
         dqn_episodes=None,
         sf_episodes=None,
-        omega_episodes=None,
+        fig7_episodes=None,
         regress_episodes=400,
         regress_eval_episodes=100,
         fig5b_episodes=30,
@@ -88,7 +88,7 @@ SCALES = {
         seeds=4,
         dqn_episodes=2000,
         sf_episodes=2500,
-        omega_episodes=2000,
+        fig7_episodes=4000,
         regress_episodes=30,
         regress_eval_episodes=20,
         fig5b_episodes=30,
@@ -102,7 +102,7 @@ SCALES = {
         seeds=2,
         dqn_episodes=20,
         sf_episodes=20,
-        omega_episodes=20,
+        fig7_episodes=20,
         regress_episodes=2,
         regress_eval_episodes=2,
         fig5b_episodes=2,
@@ -215,14 +215,14 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
         Job(
             "dqn_more_abundant",
             "dqn_more_abundant.py",
-            tuple(_training(b, b.dqn_episodes, 20_000)),
+            tuple(_training(b, b.fig7_episodes, 20_000)),
             (),
             ("7",),
         ),
         Job(
             "omega",
             f"omega.py:library={lib12}",
-            tuple(_training(b, b.omega_episodes, 20_000)),
+            tuple(_training(b, b.fig7_episodes, 20_000)),
             ("sf_12",),
             ("7",),
         ),
