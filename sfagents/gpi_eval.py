@@ -64,6 +64,6 @@ def evaluate_sets(
         os.path.join(workdir, f"fig{figure}.png"),
         ANGLES_DEG,
         {name: r["task_means"] for name, r in results["sets"].items()},
-        title=f"Fig. {figure}: GPE + GPI on 19 tasks ({num_episodes} episodes per task)",
+        title=f"Fig. {figure}: GPE + GPI on 19 tasks ({num_episodes} episodes per task and seed)",
     )
     return results
