@@ -6,9 +6,11 @@ Runs go to DIR/runs/<name> (each an ordinary `launch.main` run, its log in
 DIR/logs/<name>.log); finished runs are reused and unfinished ones resume, so
 rerunning after a stop (Ctrl-C, a crash) picks up where it left off. Then it
 writes DIR/REPORT.md, DIR/results.json and the figures' PNGs beside them.
-`--jobs` runs that many at a time (default: one per core, each on
-`--devices` CPU devices, default cores / jobs): compilation is single-threaded,
-so two runs side by side keep both cores busy. Which runs serve which figure,
+`--jobs` runs that many at a time, each on `--devices` CPU devices (default
+cores / jobs). The default is one run per core at the small scales, which are
+compile-bound (compilation is single-threaded, so two runs side by side keep
+both cores busy), and one run at a time on every core at `full`, which is
+compute-bound. Which runs serve which figure,
 and what each scale changes: sfagents/reproduce.py.
 """
 
@@ -26,7 +28,7 @@ from absl import app, flags
 _SCALE = flags.DEFINE_string("scale", "quick", "full (SPEC budgets, 10 seeds), quick or tiny.")
 _WORKDIR = flags.DEFINE_string("workdir", None, "Directory of the runs and the report.")
 _FIGURES = flags.DEFINE_string("figures", "5a,5b,6a,6b,7", "Comma-separated figures.")
-_JOBS = flags.DEFINE_integer("jobs", 0, "Runs at a time (0: one per core).")
+_JOBS = flags.DEFINE_integer("jobs", 0, "Runs at a time (0: the scale's default).")
 _DEVICES = flags.DEFINE_integer("devices", 0, "CPU devices per run (0: cores / jobs).")
 
 
@@ -60,7 +62,8 @@ def main(argv):
     if not workdir:
         fail("--workdir is required: the directory of the runs and the report")
     cores = os.cpu_count() or 1
-    jobs = _JOBS.value or cores
+    scale = reproduce.SCALES.get(_SCALE.value)
+    jobs = _JOBS.value or (cores if scale is None or scale.side_by_side else 1)
     if jobs < 1 or _DEVICES.value < 0:
         fail(f"--jobs={jobs} and --devices={_DEVICES.value} are invalid: allowed ints >= 1")
     devices = _DEVICES.value or max(1, cores // jobs)

@@ -68,6 +68,10 @@ class Budget:
     gpi_episodes: int  # Fig. 6: per task and seed
     final_eval_episodes: int  # per seed, at the end of every training run
     eval_points: int | None = None  # evaluation points of a curve (None: the config's)
+    # Runs side by side, each on 1 CPU device (compile-bound small runs: compilation is
+    # single-threaded), or one at a time on every device (compute-bound: measured 1.25x faster
+    # for two SF runs on 2 cores, which fight over the cores side by side).
+    side_by_side: bool = True
 
 
 SCALES = {
@@ -83,6 +87,7 @@ SCALES = {
         phi_sf_episodes=None,
         gpi_episodes=100,
         final_eval_episodes=1000,
+        side_by_side=False,
     ),
     "quick": Budget(
         seeds=4,
