@@ -89,7 +89,12 @@ def main(argv):
     print(f"{len(plan)} runs in {runs}, {jobs} at a time, {devices} device(s) each")
     try:
         timings = reproduce.run_jobs(
-            plan, runs, os.path.join(workdir, "logs"), parallel=jobs, devices=devices
+            plan,
+            runs,
+            os.path.join(workdir, "logs"),
+            parallel=jobs,
+            devices=devices,
+            xla_flags=reproduce.SCALES[_SCALE.value].xla_flags,
         )
     except reproduce.ReproduceError as error:
         fail(str(error))

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -72,6 +73,10 @@ class Budget:
     # single-threaded), or one at a time on every device (compute-bound: measured 1.25x faster
     # for two SF runs on 2 cores, which fight over the cores side by side).
     side_by_side: bool = True
+    # XLA flags of the runs. `tiny` skips LLVM's optimisations: its runs are all compilation,
+    # which that cuts by about a third (same numbers: fast math stays off). At `quick` it
+    # saved 10% of the wall time but slowed the SF runs and is off.
+    xla_flags: str = "--xla_backend_optimization_level=0"
 
 
 SCALES = {
@@ -88,6 +93,7 @@ SCALES = {
         gpi_episodes=100,
         final_eval_episodes=1000,
         side_by_side=False,
+        xla_flags="",
     ),
     "quick": Budget(
         seeds=4,
@@ -102,6 +108,7 @@ SCALES = {
         gpi_episodes=25,
         final_eval_episodes=200,
         eval_points=10,
+        xla_flags="",
     ),
     "tiny": Budget(
         seeds=2,
@@ -245,14 +252,20 @@ def finished(runs: str, job: Job) -> bool:
 
 
 def run_jobs(
-    jobs: list[Job], runs: str, logs: str, parallel: int = 1, devices: int = 1, echo=print
+    jobs: list[Job],
+    runs: str,
+    logs: str,
+    parallel: int = 1,
+    devices: int = 1,
+    echo=print,
+    xla_flags: str = "",
 ) -> dict[str, dict]:
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
-    Each is `python -m launch.main ... --cpu_devices=devices`, its output in
-    `logs/<name>.log`. A job that fails stops new starts; the running ones
-    finish, then `ReproduceError` names the failed job and its log. Returns
-    per job {"wall_s", "status": "ran" | "reused"}.
+    Each is `python -m launch.main ... --cpu_devices=devices` (with `xla_flags`
+    added to XLA_FLAGS), its output in `logs/<name>.log`. A job that fails
+    stops new starts; the running ones finish, then `ReproduceError` names the
+    failed job and its log. Returns per job {"wall_s", "status": "ran" | "reused"}.
     """
     os.makedirs(logs, exist_ok=True)
     timings = {j.name: {"wall_s": 0.0, "status": "reused"} for j in jobs if finished(runs, j)}
@@ -261,6 +274,8 @@ def run_jobs(
     running: dict[str, tuple[subprocess.Popen, float, object]] = {}
     failed: list[str] = []
     env = dict(os.environ, PYTHONPATH=REPO)
+    if xla_flags:
+        env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {xla_flags}".strip()
     try:
         while pending or running:
             ready = [j for j in pending if all(n in done for n in j.needs)]
@@ -465,6 +480,14 @@ def _verdict(ok: bool | None) -> str:
     return "n/a" if ok is None else ("yes" if ok else "**no**")
 
 
+def _above(a: dict, b: dict) -> str:
+    """Whether a's mean is above b's, beyond one standard error of the difference."""
+    gap, se = a["mean"] - b["mean"], math.hypot(a["sem"], b["sem"])
+    if abs(gap) <= se:
+        return f"**tied** ({gap:+.2f}, within one standard error, {se:.2f})"
+    return _verdict(gap > 0) + f" ({gap:+.2f} ± {se:.2f})"
+
+
 def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str) -> str:
     """REPORT.md's text: per figure what ran, the measured numbers and the paper's claim."""
     b = SCALES[scale]
@@ -602,7 +625,7 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
     if "fig7" in results:
         f = results["fig7"]
         om, dq = f["omega"], f["dqn"]
-        best_fixed = max(v["mean"] for v in f["fixed_w"].values())
+        best_fixed = max(f["fixed_w"].values(), key=lambda v: v["mean"])
         n = om["curve"][-1]["episodes"] if om["curve"] else 0
         rows = []
         for e in (n // 8, n // 4, n // 2, n):
@@ -634,8 +657,8 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
             "Paper (SPEC 4.4): omega learns faster than Q-learning and ends above both "
             "baselines. Faster (ahead at 1/8 and 1/4 of the budget): "
             f"{_verdict(all(o > d for o, d in early) if early else None)}; ends above "
-            f"Q-learning: {_verdict(om['final']['mean'] > dq['final']['mean'])}; above every "
-            f"fixed w: {_verdict(om['final']['mean'] > best_fixed)}.",
+            f"Q-learning: {_above(om['final'], dq['final'])}; above the best fixed w: "
+            f"{_above(om['final'], best_fixed)}.",
             "",
             "![Fig. 7](fig7.png)",
             "",
