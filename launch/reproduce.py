@@ -56,7 +56,7 @@ def _interrupt(signum, _frame):
 
 def main(argv):
     del argv
-    from sfagents import metrics, reproduce
+    from sfagents import atomic, metrics, reproduce
 
     workdir = _WORKDIR.value
     if not workdir:
@@ -116,8 +116,6 @@ def main(argv):
     metrics.write_json(os.path.join(workdir, "results.json"), results)
     reproduce.draw(runs, workdir, wanted)
     text = reproduce.report(results, plan, timings, _SCALE.value, runs)
-    from sfagents import atomic
-
     path = os.path.join(workdir, "REPORT.md")
     with atomic.replace(path, ".md.tmp") as tmp, open(tmp, "w") as f:
         f.write(text + "\n")

@@ -341,26 +341,29 @@ def curve_points(run_dir: str, x: str, max_x: float | None = None) -> list[dict]
     """A run's evaluation curve: per point {transitions, episodes, mean, sem, n_seeds}."""
     rows = metrics.read_rows(os.path.join(run_dir, "metrics.jsonl"))
     return [
-        {"transitions": r["transitions"], "episodes": r["episodes"], **metrics.mean_sem(v)}
+        {
+            "transitions": r["transitions"],
+            "episodes": r["episodes"],
+            **metrics.mean_sem(r["eval_return"]),
+        }
         for r in rows
-        for v in [r["eval_return"]]
         if max_x is None or r[x] <= max_x
     ]
 
 
 def transitions_to_reach(run_dir: str, level: float) -> dict:
     """Per seed, the first evaluation point's transitions at which its return reaches `level`
-    (a seed that never does counts as its last point); mean, sem, n_seeds, and n_reached."""
+    (a seed that never does counts as its last point); mean, sem, n_seeds, n_reached, and
+    the seed-mean curve's first point at `level` (`figures.transitions_to_reach`)."""
     rows = metrics.read_rows(os.path.join(run_dir, "metrics.jsonl"))
     x = np.asarray([r["transitions"] for r in rows])
     values = np.asarray([r["eval_return"] for r in rows])  # [points, S]
     reached = values >= level
     first = np.where(reached.any(0), x[np.argmax(reached, 0)], x[-1])
-    curve_mean = np.flatnonzero(values.mean(1) >= level)
     return {
         **metrics.mean_sem(first),
         "n_reached": int(reached.any(0).sum()),
-        "seed_mean_curve": int(x[curve_mean[0]]) if curve_mean.size else None,
+        "seed_mean_curve": figures.transitions_to_reach(run_dir, level),
     }
 
 
@@ -376,13 +379,14 @@ def collect(runs: str, figures_wanted=FIGURES) -> dict:
     if "5a" in figures_wanted:
         gpi = _final(r("sf_12"))
         regressed = curve_points(r("regress_w"), "transitions")
-        hit = [p["transitions"] for p in regressed if p["mean"] >= 0.95 * gpi["mean"]]
         out["fig5a"] = {
             "dqn_final": _final(r("dqn_w3")),
             "gpi_true_w": gpi,
             "regressed_w_final": _final(r("regress_w")),
             "dqn_transitions_to_reach_gpi": transitions_to_reach(r("dqn_w3"), gpi["mean"]),
-            "regressed_w_transitions_to_95pct_gpi": hit[0] if hit else None,
+            "regressed_w_transitions_to_95pct_gpi": figures.transitions_to_reach(
+                r("regress_w"), 0.95 * gpi["mean"]
+            ),
             "dqn": curve_points(r("dqn_w3"), "transitions"),
             "regressed_w": regressed,
         }

@@ -376,7 +376,9 @@ def run_outputs(
     if restored is not None:
         _, state = restored
     done_evals = int(state.num_evals)
-    elapsed0 = [_resume_rows(out.workdir, done_evals, writer) for out in outputs][0]
+    # Every output's rows are cut back to the checkpoint; the clock resumes from the first's.
+    elapsed = [_resume_rows(out.workdir, done_evals, writer) for out in outputs]
+    elapsed0 = elapsed[0]
 
     stop: list[int] = []
     handlers = {sig: signal.signal(sig, lambda n, _f: stop.append(n)) for sig in _STOP_SIGNALS}
