@@ -14,8 +14,11 @@ sets=trained (the default) takes each set from its own run, `<root>/sf_<set>`,
 whose one network learned all the set's policies together. sets=grown builds
 each set by adding single-policy libraries, `<root>/sf_<i>` for each policy i
 in the set's order (SPEC section 4.5: a library grown with newly learned
-policies); `launch.reproduce` uses it for Fig. 6, so five single-policy runs
-serve all eight sets.
+policies). sets=grown12 is grown too, but takes policies 1 and 2 from the
+Pi12 run, `<root>/sf_12/library[0]` and `[1]` (a library cut to some of its
+policies, `library.select`), so Pi12 is the set trained together, as in
+Fig. 5A; `launch.reproduce` uses it for Fig. 6, so sf_12 and three
+single-policy runs (sf_3, sf_4, sf_5) serve all eight sets.
 
   python -m launch.main --config=configs/gpi_eval.py:figure=6b,root=runs,sets=grown \\
       --workdir=runs/fig6b_grown
@@ -29,6 +32,24 @@ FIGURES = {
     "6b": ("4", "42", "425", "4251", "42513"),
 }
 
+SETS = ("trained", "grown", "grown12")
+
+
+def set_spec(root: str, policies: str, sets: str) -> str:
+    """`gpi_eval.load_set`'s spec of the set of `policies` (digits, in order) under `sets`."""
+    if sets == "trained":
+        return f"{root}/sf_{policies}/library"
+    parts: list[list] = []  # [path, indices]; consecutive policies of one library share a part
+    for p in policies:
+        path, index = f"{root}/sf_{p}/library", None
+        if sets == "grown12" and p in "12":
+            path, index = f"{root}/sf_12/library", int(p) - 1
+        if parts and parts[-1][0] == path and index is not None and parts[-1][1]:
+            parts[-1][1].append(index)
+        else:
+            parts.append([path, [] if index is None else [index]])
+    return "+".join(path + (f"[{','.join(map(str, idx))}]" if idx else "") for path, idx in parts)
+
 
 def get_config(arg: str | None = None):
     c, pairs = base.make(arg, "configs/gpi_eval.py", allowed=("figure", "root", "sets"))
@@ -39,16 +60,13 @@ def get_config(arg: str | None = None):
         )
     root = pairs.get("root", "runs")
     sets = pairs.get("sets", "trained")
-    if sets not in ("trained", "grown"):
+    if sets not in SETS:
         raise ValueError(
-            f"configs/gpi_eval.py argument sets={sets!r} is invalid: allowed 'trained' or 'grown'"
+            f"configs/gpi_eval.py argument sets={sets!r} is invalid: allowed {list(SETS)}"
         )
     c.job = "gpi_eval"
     c.gpi_eval.figure = figure
-    c.gpi_eval.libraries = tuple(
-        f"Pi{s}=" + "+".join(f"{root}/sf_{p}/library" for p in (s if sets == "grown" else [s]))
-        for s in FIGURES[figure]
-    )
+    c.gpi_eval.libraries = tuple(f"Pi{s}=" + set_spec(root, s, sets) for s in FIGURES[figure])
     if "quick" in (arg or "").split(","):
         c.gpi_eval.num_episodes = 100
     return c

@@ -163,12 +163,69 @@ def evaluate(
     return np.asarray(run(params, keys))
 
 
-def load_grown(paths) -> Library:
-    """The library at paths[0] grown with the members of the libraries at paths[1:] (`add`)."""
-    grown = load(paths[0])
-    for path in paths[1:]:
-        grown = add(grown, load(path))
+def select(library: Library, indices) -> Library:
+    """The library cut to the policies at `indices` (positions in `library.policies`, in
+    order): each member keeps its chosen policies' output columns of the last layer and
+    drops the others'. psi of a kept policy is unchanged, since every policy's SFs are
+    their own columns of the torsos' last Dense layer."""
+    indices = [int(i) for i in indices]
+    total = len(library.policies)
+    bad = [i for i in indices if not 0 <= i < total]
+    if bad or not indices or len(set(indices)) != len(indices):
+        raise LibraryError(
+            f"policy indices {indices} are invalid: allowed distinct values in 0..{total - 1}"
+        )
+    starts = np.cumsum([0] + [len(m.policies) for m in library.members])
+    members = []
+    for i in indices:  # one member per maximal run of consecutive picks from one member
+        k = int(np.searchsorted(starts, i, side="right") - 1)
+        if members and members[-1][0] == k:
+            members[-1][1].append(i - starts[k])
+        else:
+            members.append((k, [i - starts[k]]))
+    return library._replace(
+        members=tuple(_keep_policies(library.members[k], local) for k, local in members)
+    )
+
+
+def _keep_policies(member: Member, local: list[int]) -> Member:
+    """`member` with its network's outputs cut to the policies `local` (in that order)."""
+    A = member.info["num_actions"]
+    columns = np.concatenate([np.arange(p * A, (p + 1) * A) for p in local])
+    last = f"Dense_{len(member.info['hidden'])}"  # the torsos' output layer (networks.MLP)
+    params = jax.tree.map(lambda x: x, member.params)  # a copy of the nested dicts
+    for torso in params["params"].values():
+        torso[last] = {
+            "kernel": torso[last]["kernel"][..., columns],
+            "bias": torso[last]["bias"][..., columns],
+        }
+    return member._replace(params=params, policies=member.policies[np.asarray(local)])
+
+
+def load_grown(specs) -> Library:
+    """The library of specs[0] grown with the members of specs[1:] (`add`). A spec is a
+    library's path, or `path[i,j,...]` for the policies at those positions (`select`)."""
+    libs = [_load_spec(spec) for spec in specs]
+    grown = libs[0]
+    for lib in libs[1:]:
+        grown = add(grown, lib)
     return grown
+
+
+def _load_spec(spec: str) -> Library:
+    if not spec.endswith("]"):
+        return load(spec)
+    path, _, picks = spec[:-1].partition("[")
+    try:
+        indices = [int(i) for i in picks.split(",")]
+    except ValueError:
+        raise LibraryError(
+            f"library {spec!r} is invalid: allowed path or path[i,j,...] with integer indices"
+        ) from None
+    try:
+        return select(load(path), indices)
+    except LibraryError as error:
+        raise LibraryError(f"library {spec!r}: {error}") from None
 
 
 # -- disk ----------------------------------------------------------------------------------

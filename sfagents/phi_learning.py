@@ -21,7 +21,7 @@ import jax
 import numpy as np
 
 from sfagents import config as config_lib
-from sfagents import feature_learning, metrics, train
+from sfagents import feature_learning, metrics, parallel, train
 from sfagents.envs.scavenger import EnvParams
 
 
@@ -65,15 +65,23 @@ def train_features(c, workdir: str) -> dict:
         iterations=c.phi_learning.iterations,
         fill_iterations=c.phi_learning.fill_iterations,
     )
-    keys = jax.vmap(jax.random.key)(np.arange(c.seed, c.seed + c.num_seeds))
-    params, head, losses = jax.jit(jax.vmap(lambda k: feature_learning.train(k, s)))(keys)
+    # Seeds sharded over the devices like a training run's (the regression is compute-bound).
+    mesh = parallel.seed_mesh(c.num_seeds, c.num_devices)
+    seeds = parallel.put(
+        np.arange(c.seed, c.seed + c.num_seeds, dtype=np.uint32), parallel.per_seed(mesh)
+    )
+    params, head, losses = jax.jit(
+        jax.vmap(lambda seed: feature_learning.train(jax.random.key(seed), s))
+    )(seeds)
     net = feature_learning.model(s.dim, s.hidden)
     env = EnvParams(episode_length=s.episode_length)
     errors = jax.jit(
         jax.vmap(
-            lambda p, k: feature_learning.heldout_regression_error(net, p, k, (1.0, -1.0), env)
+            lambda p, seed: feature_learning.heldout_regression_error(
+                net, p, jax.random.fold_in(jax.random.key(seed), 1), (1.0, -1.0), env
+            )
         )
-    )(params, jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys))
+    )(params, seeds)
     final_loss = np.asarray(losses)[:, -1]
     info = {
         "final_train_loss": metrics.mean_sem(final_loss),

@@ -15,10 +15,13 @@ Which runs serve which figure (DIR/runs/<name>):
       evaluated after every training episode).
   5B: the first 30 episodes of regress_w (true phi), and phi_2, phi_3, phi_4
       (learned phi_tilde of dimension 2, 3, 4).
-  6A, 6B: sf_1 .. sf_5, one policy each, and gpi_6a, gpi_6b, which evaluate
-      the sets grown from them by adding libraries (SPEC section 4.5): Pi12 is
-      sf_1 + sf_2, Pi42513 is sf_4 + sf_2 + sf_5 + sf_1 + sf_3. Five runs serve
-      all eight sets, and every set has at least the SPEC's 20,000 episodes.
+  6A, 6B: sf_12 and sf_3, sf_4, sf_5 (one policy each), and gpi_6a, gpi_6b,
+      which evaluate the sets grown from them by adding libraries (SPEC section
+      4.5; `gpi_eval ... sets=grown12`): Pi12 is sf_12, the set trained together
+      (as in Fig. 5A), Pi34 is sf_3 + sf_4, and pi_1, pi_2 of the growing sets are
+      sf_12's own policies (`library.select`): Pi42513 is sf_4 + sf_12[pi_2] + sf_5
+      + sf_12[pi_1] + sf_3. Four runs serve all eight sets; every set has at least
+      the SPEC's 20,000 episodes and every policy its 10,000.
   7:  dqn_more_abundant, omega (over sf_12; it also writes the fixed-w lines).
 
 Scales: `full` is SPEC section 2's budgets with 10 seeds, with three choices
@@ -46,6 +49,7 @@ import numpy as np
 from sfagents import atomic, figures, metrics
 
 FIGURES = ("5a", "5b", "6a", "6b", "7")
+FIG6_SINGLE = (3, 4, 5)  # Fig. 6's single-policy runs; pi_1 and pi_2 come from sf_12
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -194,7 +198,7 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
     sf = lambda n: _training(b, b.sf_episodes, max(20_000, 10_000 * n))  # noqa: E731
     jobs = [
         Job("dqn_w3", "dqn_w3.py", tuple(_training(b, b.dqn_episodes, 20_000)), (), ("5a",)),
-        Job("sf_12", "sf_library.py:policies=12", tuple(sf(2)), (), ("5a", "7")),
+        Job("sf_12", "sf_library.py:policies=12", tuple(sf(2)), (), ("5a", "6a", "6b", "7")),
         Job(
             "regress_w",
             f"regress_w.py:figure=5a,library={lib12}",
@@ -212,14 +216,14 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
         *[Job(f"phi_{c}", f"phi_learning.py:dim={c}", tuple(phi), (), ("5b",)) for c in (2, 3, 4)],
         *[
             Job(f"sf_{i}", f"sf_library.py:policies={i}", tuple(sf(1)), (), ("6a", "6b"))
-            for i in (1, 2, 3, 4, 5)
+            for i in FIG6_SINGLE
         ],
         *[
             Job(
                 f"gpi_{f}",
-                f"gpi_eval.py:figure={f},root={runs},sets=grown",
+                f"gpi_eval.py:figure={f},root={runs},sets=grown12",
                 (f"gpi_eval.num_episodes={b.gpi_episodes}",),
-                tuple(f"sf_{i}" for i in (1, 2, 3, 4, 5)),
+                ("sf_12", *(f"sf_{i}" for i in FIG6_SINGLE)),
                 (f,),
             )
             for f in ("6a", "6b")
@@ -593,8 +597,9 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
             f"## Fig. {fig.upper()}: GPE + GPI on 19 tasks, {title}",
             "",
             "Zero-shot GPE + GPI of each set on the tasks at angles -90 to 180 degrees "
-            "(SPEC 4.3). Each set is grown by adding the libraries of single-policy runs "
-            "(`sf_1` .. `sf_5`) in the order named. Mean return per task:",
+            "(SPEC 4.3). Pi12 is the set trained together (`sf_12`); the others are grown by "
+            "adding, in the order named, the libraries of single-policy runs (`sf_3`, `sf_4`, "
+            "`sf_5`) and the policies pi_1, pi_2 of `sf_12`. Mean return per task:",
             "",
             "| set | w3 | " + " | ".join(f"{a}°" for a in angles) + " |",
             "|---|---|" + "---|" * len(angles),

@@ -23,7 +23,16 @@ import jax.numpy as jnp
 import numpy as np
 import tqdm
 
-from sfagents import actor, checkpointing, feature_learning, learner, library, metrics, parallel
+from sfagents import (
+    actor,
+    checkpointing,
+    compilation,
+    feature_learning,
+    learner,
+    library,
+    metrics,
+    parallel,
+)
 from sfagents.agents import dqn, omega, regress_w, sf
 from sfagents.config import Settings
 from sfagents.types import Agent, PyTree
@@ -298,7 +307,7 @@ class Trainer:
             key = jax.random.fold_in(jax.random.key(base), i)
             return self._evaluate(params, key, s.final_eval_episodes)
 
-        returns = jax.jit(jax.vmap(one))(state.seeds.learner.params, base, index)
+        returns = compilation.jit_once(jax.vmap(one))(state.seeds.learner.params, base, index)
         return parallel.to_host(returns)
 
     def _chunk_fn(self, state: TrainState, hypers: dict):

@@ -129,6 +129,47 @@ def test_add_grows_the_policy_axis_and_round_trips(tmp_path):
     np.testing.assert_array_equal(library.psi(loaded, obs), psi)
 
 
+# -- select ----------------------------------------------------------------------------
+
+
+def test_select_keeps_the_chosen_policies_sfs_in_order_and_round_trips(tmp_path):
+    grown = library.add(tiny_library(), make_member(1, [[1, 1]], budget=[10, 40]))
+    obs = random_obs(2)
+    full = np.asarray(library.psi(grown, obs))  # [S, B, 3, A, D]: pi_1, pi_2 (one net), pi_3
+    for picks in ([1], [2, 0], [0, 1, 2], [1, 2]):
+        cut = library.select(grown, picks)
+        np.testing.assert_array_equal(cut.policies, grown.policies[picks])
+        np.testing.assert_allclose(library.psi(cut, obs), full[:, :, picks], rtol=1e-6, atol=1e-6)
+    # Consecutive picks from one network stay one member; the original is unchanged.
+    assert len(library.select(grown, [0, 1]).members) == 1
+    assert len(library.select(grown, [1, 2, 0]).members) == 3
+    assert grown.members[0].policies.shape == (2, 2)
+    library.save(str(tmp_path / "cut"), library.select(grown, [1]))
+    loaded = library.load(str(tmp_path / "cut"))
+    np.testing.assert_allclose(library.psi(loaded, obs), full[:, :, [1]], rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("picks", [[3], [-1], [], [0, 0]])
+def test_select_rejects_bad_indices(picks):
+    with pytest.raises(LibraryError, match=r"policy indices .* allowed distinct values in 0\.\.1"):
+        library.select(tiny_library(), picks)
+
+
+def test_load_grown_takes_paths_with_policy_picks(tmp_path):
+    library.save(str(tmp_path / "a"), tiny_library())
+    library.save(str(tmp_path / "b"), library.create(make_member(1, [[1, 1]]), EnvParams()))
+    a, b = str(tmp_path / "a"), str(tmp_path / "b")
+    grown = library.load_grown([f"{b}", f"{a}[1]", f"{a}[0]"])
+    np.testing.assert_array_equal(grown.policies, [[1, 1], [0, 1], [1, 0]])
+    obs = random_obs(3)
+    full = np.asarray(library.psi(library.load_grown([b, a]), obs))
+    np.testing.assert_allclose(library.psi(grown, obs), full[:, :, [0, 2, 1]], rtol=1e-6, atol=1e-6)
+    with pytest.raises(LibraryError, match=r"\[x\]' is invalid: allowed path or path\[i,j"):
+        library.load_grown([f"{a}[x]"])
+    with pytest.raises(LibraryError, match=r"\[5\]': policy indices \[5\] are invalid"):
+        library.load_grown([f"{a}[5]"])
+
+
 @pytest.mark.parametrize(
     "policies, num_seeds, match",
     [

@@ -2,6 +2,7 @@
 
 import json
 
+import jax
 import numpy as np
 
 from configs import phi_learning as phi_config
@@ -47,3 +48,24 @@ def test_pipeline_runs_and_resumes(tmp_path):
     assert len(rows) == 2 and "w_hat_2" in rows[-1]
     again = phi_learning.run(c, str(tmp_path), progress=False)  # every stage is done: reused
     assert again["regress_w"] == results["regress_w"]
+
+
+def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
+    """Stage 1 shards its seeds over the devices like a training run; the features and
+    their held-out error are the same as on one device (float32 rounding aside)."""
+    out = {}
+    for devices in (1, 2):
+        c = tiny(2)
+        c.num_devices = devices
+        c.phi_learning.iterations, c.phi_learning.fill_iterations = 30, 25  # trains from ~20
+        info = phi_learning.train_features(c, str(tmp_path / str(devices)))
+        model = feature_learning.load_model(str(tmp_path / str(devices) / "phi_model"))
+        out[devices] = (info, model.params)
+    (info_1, params_1), (info_2, params_2) = out[1], out[2]
+    for a, b in zip(jax.tree.leaves(params_1), jax.tree.leaves(params_2), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    kernel = max(jax.tree.leaves(params_1), key=np.size)
+    assert not np.allclose(kernel[0], kernel[1])  # the seeds are different networks
+    assert np.isfinite(info_1["final_train_loss"]["mean"])  # it trained
+    for key in ("final_train_loss", "heldout_w3_mse"):
+        np.testing.assert_allclose(info_1[key]["mean"], info_2[key]["mean"], rtol=1e-4)

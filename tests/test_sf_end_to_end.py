@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from launcher import launch
 
 TINY = [
@@ -49,3 +50,25 @@ def test_gpi_eval_refuses_a_missing_library(tmp_path):
     assert out.returncode == 2
     assert "not found" in out.stderr and out.stderr.count("\n") == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_gpi_eval_set_specs_name_each_sets_libraries_in_order():
+    from configs import gpi_eval
+
+    libraries = lambda figure, sets: dict(  # noqa: E731
+        pair.split("=", 1)
+        for pair in gpi_eval.get_config(f"figure={figure},root=R,sets={sets}").gpi_eval.libraries
+    )
+    assert libraries("6a", "trained")["Pi34"] == "R/sf_34/library"
+    assert libraries("6b", "grown")["Pi42"] == "R/sf_4/library+R/sf_2/library"
+    grown12 = libraries("6b", "grown12")
+    assert grown12["Pi4251"] == (
+        "R/sf_4/library+R/sf_12/library[1]+R/sf_5/library+R/sf_12/library[0]"
+    )
+    assert libraries("6a", "grown12") == {
+        "Pi12": "R/sf_12/library[0,1]",
+        "Pi34": "R/sf_3/library+R/sf_4/library",
+        "Pi5": "R/sf_5/library",
+    }
+    with pytest.raises(ValueError, match="sets='mixed' is invalid: allowed"):
+        gpi_eval.get_config("figure=6a,sets=mixed")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from configs import dqn_w3
-from sfagents import actor, checkpointing, config, parallel, train
+from sfagents import actor, checkpointing, compilation, config, parallel, train
 from sfagents.agents import dqn
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import EnvParams
@@ -143,3 +143,15 @@ def test_scanned_rollout_equals_python_loop(num_envs, num_steps, start):
         np.testing.assert_array_equal(scanned.obs_t[i], out.obs_tp1)
     for a, b in zip(jax.tree.leaves(scanned_state.env), jax.tree.leaves(env), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
+    """`compilation.jit_once` (LLVM at -O0) scores a trained state exactly as the default
+    optimised build does."""
+    trainer = train.Trainer(settings(**{"train.final_eval_episodes": 8}))
+    state, _ = run_chunks(trainer, trainer.init(), 2)
+    unoptimised = trainer.final_evaluation(state)
+    monkeypatch.setattr(compilation, "jit_once", jax.jit)
+    optimised = trainer.final_evaluation(state)
+    np.testing.assert_array_equal(unoptimised, optimised)
+    assert np.unique(optimised).size > 1  # episodes that differ: a real evaluation

@@ -1,0 +1,48 @@
+"""The compile-time changes of `sfagents.compilation` leave every number as it is."""
+
+import subprocess
+import sys
+
+import jax
+import numpy as np
+
+import sfagents  # noqa: F401 - applies the unrolled threefry lowering
+from sfagents import compilation
+
+
+def test_unrolled_threefry_gives_the_random123_known_answers():
+    """Random123's known-answer vectors for threefry2x32 with 20 rounds."""
+    from jax.extend.random import threefry_2x32
+
+    assert compilation.unroll_threefry()  # the lowering table is where it is expected
+    cases = [
+        ((0x00000000, 0x00000000), (0x00000000, 0x00000000), (0x6B200159, 0x99BA4EFE)),
+        ((0xFFFFFFFF, 0xFFFFFFFF), (0xFFFFFFFF, 0xFFFFFFFF), (0x1CB996FC, 0xBB002BE7)),
+        ((0x13198A2E, 0x03707344), (0x243F6A88, 0x85A308D3), (0xC4923A9C, 0x483DF7A0)),
+    ]
+    hash_ = jax.jit(threefry_2x32)
+    for key, count, expected in cases:
+        out = hash_(np.asarray(key, np.uint32), np.asarray(count, np.uint32))
+        assert [int(x) for x in out] == list(expected)
+
+
+_DRAWS = """
+import sys
+import jax, numpy as np
+if sys.argv[1] == "unrolled":
+    import sfagents  # noqa: F401
+k = jax.random.split(jax.random.key(7), 3)
+draws = jax.jit(lambda k: (jax.random.key_data(jax.random.split(k[0], 5)),
+    jax.random.uniform(k[1], (64,)), jax.random.truncated_normal(k[2], -2.0, 2.0, (64,))))(k)
+print(np.concatenate([np.asarray(d).view(np.uint32).ravel() for d in draws]).tolist())
+"""
+
+
+def test_unrolled_threefry_draws_the_same_bits_as_the_rolled_loop():
+    run = lambda how: (
+        subprocess.run(  # noqa: E731
+            [sys.executable, "-c", _DRAWS, how], capture_output=True, text=True, check=True
+        ).stdout
+    )
+    rolled, unrolled = run("rolled"), run("unrolled")
+    assert rolled == unrolled and len(rolled) > 100
