@@ -74,6 +74,40 @@ def test_transitions_to_reach_counts_each_seed_first_crossing(tmp_path):
     assert reproduce.transitions_to_reach(str(tmp_path), 1.8)["seed_mean_curve"] == 200
 
 
+def _point(mean, sem, **x):
+    return {"mean": mean, "sem": sem, "n_seeds": 10, **x}
+
+
+def _fig7(omega_final, dqn_final, omega_early=3.0, dqn_early=1.0):
+    curve = lambda early, final: [  # noqa: E731
+        _point(early, 0.1, episodes=e, transitions=50 * e) for e in (100, 200, 400)
+    ] + [_point(final["mean"], final["sem"], episodes=800, transitions=40_000)]
+    return {
+        "fig7": {
+            "omega": {"final": omega_final, "curve": curve(omega_early, omega_final)},
+            "dqn": {"final": dqn_final, "curve": curve(dqn_early, dqn_final)},
+            "fixed_w": {"1,1": _point(5.0, 0.1), "1,0": _point(2.0, 0.1)},
+        }
+    }
+
+
+@pytest.mark.parametrize(
+    "omega, dqn, early, ends_above_q",
+    [
+        (_point(8.0, 0.1), _point(7.0, 0.1), (3.0, 1.0), "yes (+1.00 ± 0.14)"),
+        (_point(7.9, 0.1), _point(8.0, 0.1), (3.0, 1.0), "**tied** (-0.10, within one"),
+        (_point(7.0, 0.1), _point(8.0, 0.1), (1.0, 3.0), "**no** (-1.00 ± 0.14)"),
+    ],
+)
+def test_fig7_verdicts_need_one_standard_error(omega, dqn, early, ends_above_q):
+    text = reproduce.report(_fig7(omega, dqn, *early), [], {}, "full", "runs")
+    verdicts = text.split("Faster (ahead at 1/8 and 1/4 of the budget): ")[1].split("\n")[0]
+    assert verdicts.startswith("yes" if early[0] > early[1] else "**no**")
+    assert f"ends above Q-learning: {ends_above_q}" in verdicts
+    gap = omega["mean"] - 5.0  # the best fixed w is [1,1] at 5.0 +- 0.1
+    assert f"above the best fixed w: {'yes' if gap > 0 else '**no**'} ({gap:+.2f}" in verdicts
+
+
 def test_a_failed_run_stops_the_schedule_and_names_itself(tmp_path):
     bad = reproduce.Job("bad", "dqn_w3.py", ("num_seeds=0",))
     after = reproduce.Job("after", "dqn_w3.py", ("num_seeds=1",), needs=("bad",))
