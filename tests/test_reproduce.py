@@ -79,9 +79,12 @@ def _point(mean, sem, **x):
 
 
 def _fig7(omega_final, dqn_final, omega_early=3.0, dqn_early=1.0):
-    curve = lambda early, final: [  # noqa: E731
-        _point(early, 0.1, episodes=e, transitions=50 * e) for e in (100, 200, 400)
-    ] + [_point(final["mean"], final["sem"], episodes=800, transitions=40_000)]
+    curve = lambda early, final: (
+        [  # noqa: E731
+            _point(early, 0.1, episodes=e, transitions=50 * e) for e in (100, 200, 400)
+        ]
+        + [_point(final["mean"], final["sem"], episodes=800, transitions=40_000)]
+    )
     return {
         "fig7": {
             "omega": {"final": omega_final, "curve": curve(omega_early, omega_final)},
