@@ -479,7 +479,7 @@ def export_sf_library(s: Settings, params: PyTree, workdir: str) -> None:
     """Saves a finished SF run's networks (host params with a leading [S]) as
     `workdir/library` (SPEC section 4.5)."""
     member = library.make_member(
-        params["sf"] if s.sf_features else params,
+        params["sf"],
         s.policies,
         s.hidden,
         budget={"episodes": s.num_episodes, "episode_length": s.env.episode_length},

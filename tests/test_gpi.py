@@ -454,10 +454,11 @@ def test_sf_agent_loss_equals_independent_sum_of_half_squared_td_errors():
     params = agent.init_params(jax.random.key(0))
     target_params = agent.init_params(jax.random.key(1))
     net = networks.SFNetwork(3, 4, 2, hidden)
-    # The agent's parameters are the network's.
-    assert jax.tree.structure(params) == jax.tree.structure(
+    # The agent's parameters are the network's, and the task vectors as data.
+    assert jax.tree.structure(params["sf"]) == jax.tree.structure(
         net.init(jax.random.key(0), jnp.zeros(obs_shape))
     )
+    np.testing.assert_array_equal(params["frozen"]["w"], W)
 
     rng = np.random.default_rng(0)
     B = 9
@@ -470,8 +471,8 @@ def test_sf_agent_loss_equals_independent_sum_of_half_squared_td_errors():
         obs_t=f32(rng.uniform(size=(B, *obs_shape))),
         extra=jnp.asarray(p, jnp.int32),
     )
-    psi_tm1 = np.asarray(net.apply(params, batch.obs_tm1), np.float64)  # [B, P, A, D]
-    psi_t = np.asarray(net.apply(target_params, batch.obs_t), np.float64)
+    psi_tm1 = np.asarray(net.apply(params["sf"], batch.obs_tm1), np.float64)  # [B, P, A, D]
+    psi_t = np.asarray(net.apply(target_params["sf"], batch.obs_t), np.float64)
     phi, a = np.asarray(batch.phi_t, np.float64), np.asarray(batch.action_tm1)
 
     def reference(p):

@@ -31,10 +31,14 @@ def make(
 ) -> Agent:
     """Builds the SF agent for the policy set `policies` [P, D] (one row per w_p).
 
+    The params are {"sf": the network's, "frozen": {"w": the policies' task vectors
+    [P, D]}}: the task vectors are data, not constants of the program, so runs of
+    different policy sets of one size share their compiled programs.
+
     Args:
       features: optional learned features (a `feature_learning.FeatureModel`
         with params [S_phi, ...]): the SFs are then of phi_tilde(s, a) instead
-        of the environment's phi, and the params are {"sf": ..., "frozen": phi}.
+        of the environment's phi, held as params["frozen"]["phi"].
     """
     W = jnp.asarray(np.asarray(policies, np.float32))
     num_policies, num_features = W.shape
@@ -44,26 +48,28 @@ def make(
         phi_seeds = jax.tree.leaves(features.params)[0].shape[0]
 
     def init_params(key, index=0):
-        params = net.init(key, jnp.zeros(obs_shape, jnp.float32))
-        if features is None:
-            return params
-        phi = jax.tree.map(lambda x: x[index % phi_seeds], features.params)
-        return {"sf": params, learner.FROZEN: phi}
+        frozen = {"w": W}
+        if features is not None:
+            frozen["phi"] = jax.tree.map(lambda x: x[index % phi_seeds], features.params)
+        return {"sf": net.init(key, jnp.zeros(obs_shape, jnp.float32)), learner.FROZEN: frozen}
 
     def sf_params(params):
-        return params if features is None else params["sf"]
+        return params["sf"]
+
+    def task_vectors(params):
+        return jax.lax.stop_gradient(params[learner.FROZEN]["w"])
 
     def phi_of(params, batch):
         if features is None:
             return batch.phi_t
-        phi = features(params[learner.FROZEN], batch.obs_tm1, batch.action_tm1)
+        phi = features(params[learner.FROZEN]["phi"], batch.obs_tm1, batch.action_tm1)
         return jax.lax.stop_gradient(phi)
 
     def draw(key, num_envs):
         return jax.random.randint(key, (num_envs,), 0, num_policies)
 
     def act(params, p, obs, key, epsilon):
-        q = gpi.own_policy_values(net.apply(sf_params(params), obs), W, p)
+        q = gpi.own_policy_values(net.apply(sf_params(params), obs), task_vectors(params), p)
         return epsilon_greedy(key, q, epsilon), p, p
 
     def act_greedy(params, p, obs):
@@ -74,7 +80,7 @@ def make(
         psi_tm1 = gpi.take_policy(net.apply(sf_params(params), batch.obs_tm1), p)
         psi_t = gpi.take_policy(net.apply(sf_params(target_params), batch.obs_t), p)
         delta = jax.vmap(successor_features.sf_control_td_error, in_axes=(0, 0, 0, 0, 0, None))(
-            psi_tm1, batch.action_tm1, phi_of(params, batch), psi_t, W[p], gamma
+            psi_tm1, batch.action_tm1, phi_of(params, batch), psi_t, task_vectors(params)[p], gamma
         )
         per_example = jax.vmap(successor_features.sf_loss)(delta)
         return jnp.sum(per_example), {"psi_mean": jnp.mean(psi_tm1)}
