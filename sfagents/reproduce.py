@@ -81,6 +81,12 @@ class Budget:
     # which that cuts by about a third (same numbers: fast math stays off). At `quick` it
     # saved 10% of the wall time but slowed the SF runs and is off.
     xla_flags: str = "--xla_backend_optimization_level=0"
+    # Added for the jobs that train nothing (Fig. 6's GPI evaluations), whose programs are
+    # one per set. At `quick` they compile for longer than they run and LLVM's optimisations
+    # are skipped (the same returns); at `full` that saves nothing (one set of 5 policies on
+    # the 20 tasks, 4 seeds x 250 episodes, about the full scale's work: 8.0-8.3 s optimised,
+    # 8.4-10.0 s without).
+    eval_xla_flags: str = ""
 
 
 SCALES = {
@@ -113,6 +119,7 @@ SCALES = {
         final_eval_episodes=200,
         eval_points=10,
         xla_flags="",
+        eval_xla_flags="--xla_backend_optimization_level=0",
     ),
     "tiny": Budget(
         seeds=2,
@@ -140,6 +147,7 @@ class Job:
     overrides: tuple[str, ...] = ()
     needs: tuple[str, ...] = ()
     figures: tuple[str, ...] = ()
+    xla_flags: str = ""  # added to the scale's for this job
 
     def argv(self, runs: str) -> list[str]:
         """The launcher's arguments (the config file by absolute path)."""
@@ -225,6 +233,7 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
                 (f"gpi_eval.num_episodes={b.gpi_episodes}",),
                 ("sf_12", *(f"sf_{i}" for i in FIG6_SINGLE)),
                 (f,),
+                b.eval_xla_flags,
             )
             for f in ("6a", "6b")
         ],
@@ -267,7 +276,7 @@ def run_jobs(
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
     Each is `python -m launch.main ... --cpu_devices=devices` (with `xla_flags`
-    added to XLA_FLAGS), its output in `logs/<name>.log`. A job that fails
+    and the job's own added to XLA_FLAGS), its output in `logs/<name>.log`. A job that fails
     stops new starts; the running ones finish, then `ReproduceError` names the
     failed job and its log. Returns per job {"wall_s", "status": "ran" | "reused"}.
     """
@@ -278,8 +287,6 @@ def run_jobs(
     running: dict[str, tuple[subprocess.Popen, float, object]] = {}
     failed: list[str] = []
     env = dict(os.environ, PYTHONPATH=REPO)
-    if xla_flags:
-        env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {xla_flags}".strip()
     try:
         while pending or running:
             ready = [j for j in pending if all(n in done for n in j.needs)]
@@ -291,7 +298,11 @@ def run_jobs(
                 argv += ["--progress=false", f"--cpu_devices={devices}"]
                 log.write(" ".join(argv) + "\n")
                 log.flush()
-                proc = subprocess.Popen(argv, cwd=REPO, env=env, stdout=log, stderr=log)
+                flags = " ".join(
+                    f for f in (env.get("XLA_FLAGS", ""), xla_flags, job.xla_flags) if f
+                )
+                job_env = {**env, "XLA_FLAGS": flags} if flags else env
+                proc = subprocess.Popen(argv, cwd=REPO, env=job_env, stdout=log, stderr=log)
                 running[job.name] = (proc, time.time(), log)
                 echo(f"started {job.name}")
             if failed and not running:
