@@ -24,6 +24,8 @@ single-policy runs (sf_3, sf_4, sf_5) serve all eight sets.
       --workdir=runs/fig6b_grown
 """
 
+import itertools
+
 from configs import base
 
 FIGURES = {
@@ -36,19 +38,21 @@ SETS = ("trained", "grown", "grown12")
 
 
 def set_spec(root: str, policies: str, sets: str) -> str:
-    """`gpi_eval.load_set`'s spec of the set of `policies` (digits, in order) under `sets`."""
+    """`gpi_eval.load_set`'s spec of the set of `policies` (digits, in order) under `sets`;
+    consecutive policies picked from one library are one part (its network runs once)."""
     if sets == "trained":
         return f"{root}/sf_{policies}/library"
-    parts: list[list] = []  # [path, indices]; consecutive policies of one library share a part
-    for p in policies:
-        path, index = f"{root}/sf_{p}/library", None
+
+    def source(p: str) -> tuple[str, int | None]:  # (library, policy index in it or None)
         if sets == "grown12" and p in "12":
-            path, index = f"{root}/sf_12/library", int(p) - 1
-        if parts and parts[-1][0] == path and index is not None and parts[-1][1]:
-            parts[-1][1].append(index)
-        else:
-            parts.append([path, [] if index is None else [index]])
-    return "+".join(path + (f"[{','.join(map(str, idx))}]" if idx else "") for path, idx in parts)
+            return f"{root}/sf_12/library", int(p) - 1
+        return f"{root}/sf_{p}/library", None
+
+    parts = []
+    for path, group in itertools.groupby(map(source, policies), key=lambda s: s[0]):
+        picks = [i for _, i in group]
+        parts.append(path if picks == [None] else f"{path}[{','.join(map(str, picks))}]")
+    return "+".join(parts)
 
 
 def get_config(arg: str | None = None):

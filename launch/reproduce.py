@@ -94,7 +94,6 @@ def main(argv):
             os.path.join(workdir, "logs"),
             parallel=jobs,
             devices=devices,
-            xla_flags=reproduce.SCALES[_SCALE.value].xla_flags,
         )
     except reproduce.ReproduceError as error:
         fail(str(error))

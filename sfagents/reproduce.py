@@ -78,8 +78,9 @@ class Budget:
     # for two SF runs on 2 cores, which fight over the cores side by side).
     side_by_side: bool = True
     # XLA flags of the runs. `tiny` skips LLVM's optimisations: its runs are all compilation,
-    # which that cuts by about a third (same numbers: fast math stays off). At `quick` it
-    # saved 10% of the wall time but slowed the SF runs and is off.
+    # which that cuts by about a third (its floats then differ from an optimised build's in
+    # the last bit, e.g. the initial weights; tiny's numbers mean nothing anyway). At
+    # `quick` it saved 10% of the wall time but slowed the SF runs and is off.
     xla_flags: str = "--xla_backend_optimization_level=0"
     # Added for the jobs that train nothing (Fig. 6's GPI evaluations), whose programs are
     # one per set. At `quick` they compile for longer than they run and LLVM's optimisations
@@ -147,7 +148,7 @@ class Job:
     overrides: tuple[str, ...] = ()
     needs: tuple[str, ...] = ()
     figures: tuple[str, ...] = ()
-    xla_flags: str = ""  # added to the scale's for this job
+    xla_flags: str = ""  # XLA flags of this run (the scale's, `plan` sets them)
 
     def argv(self, runs: str) -> list[str]:
         """The launcher's arguments (the config file by absolute path)."""
@@ -204,6 +205,7 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
     if b.phi_sf_episodes is not None:
         phi.append(f"phi_learning.sf_episodes={b.phi_sf_episodes}")
     sf = lambda n: _training(b, b.sf_episodes, max(20_000, 10_000 * n))  # noqa: E731
+    eval_flags = " ".join(f for f in (b.xla_flags, b.eval_xla_flags) if f)
     jobs = [
         Job("dqn_w3", "dqn_w3.py", tuple(_training(b, b.dqn_episodes, 20_000)), (), ("5a",)),
         Job("sf_12", "sf_library.py:policies=12", tuple(sf(2)), (), ("5a", "6a", "6b", "7")),
@@ -233,7 +235,7 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
                 (f"gpi_eval.num_episodes={b.gpi_episodes}",),
                 ("sf_12", *(f"sf_{i}" for i in FIG6_SINGLE)),
                 (f,),
-                b.eval_xla_flags,
+                eval_flags,
             )
             for f in ("6a", "6b")
         ],
@@ -254,7 +256,11 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
     ]
     wanted = {j.name for j in jobs if set(j.figures) & set(figures_wanted)}
     wanted |= {n for j in jobs if j.name in wanted for n in j.needs}
-    return [j for j in jobs if j.name in wanted]
+    return [
+        j if j.xla_flags else dataclasses.replace(j, xla_flags=b.xla_flags)
+        for j in jobs
+        if j.name in wanted
+    ]
 
 
 # -- running --------------------------------------------------------------------------------
@@ -271,12 +277,11 @@ def run_jobs(
     parallel: int = 1,
     devices: int = 1,
     echo=print,
-    xla_flags: str = "",
 ) -> dict[str, dict]:
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
-    Each is `python -m launch.main ... --cpu_devices=devices` (with `xla_flags`
-    and the job's own added to XLA_FLAGS), its output in `logs/<name>.log`. A job that fails
+    Each is `python -m launch.main ... --cpu_devices=devices` (with the job's
+    `xla_flags` added to XLA_FLAGS), its output in `logs/<name>.log`. A job that fails
     stops new starts; the running ones finish, then `ReproduceError` names the
     failed job and its log. Returns per job {"wall_s", "status": "ran" | "reused"}.
     """
@@ -298,9 +303,7 @@ def run_jobs(
                 argv += ["--progress=false", f"--cpu_devices={devices}"]
                 log.write(" ".join(argv) + "\n")
                 log.flush()
-                flags = " ".join(
-                    f for f in (env.get("XLA_FLAGS", ""), xla_flags, job.xla_flags) if f
-                )
+                flags = " ".join(f for f in (env.get("XLA_FLAGS", ""), job.xla_flags) if f)
                 job_env = {**env, "XLA_FLAGS": flags} if flags else env
                 proc = subprocess.Popen(argv, cwd=REPO, env=job_env, stdout=log, stderr=log)
                 running[job.name] = (proc, time.time(), log)

@@ -35,6 +35,7 @@ k = jax.random.split(jax.random.key(7), 3)
 draws = jax.jit(lambda k: (jax.random.key_data(jax.random.split(k[0], 5)),
     jax.random.uniform(k[1], (64,)), jax.random.truncated_normal(k[2], -2.0, 2.0, (64,))))(k)
 print(np.concatenate([np.asarray(d).view(np.uint32).ravel() for d in draws]).tolist())
+print("while" in jax.jit(jax.random.split).lower(k[0]).as_text())  # the hash's rolled loop
 """
 
 
@@ -44,5 +45,8 @@ def test_unrolled_threefry_draws_the_same_bits_as_the_rolled_loop():
             [sys.executable, "-c", _DRAWS, how], capture_output=True, text=True, check=True
         ).stdout
     )
-    rolled, unrolled = run("rolled"), run("unrolled")
+    (rolled, rolled_loop), (unrolled, unrolled_loop) = (
+        run(how).splitlines() for how in ("rolled", "unrolled")
+    )
+    assert (rolled_loop, unrolled_loop) == ("True", "False")  # the patch took effect
     assert rolled == unrolled and len(rolled) > 100

@@ -50,6 +50,16 @@ def test_full_scale_keeps_the_spec_budgets():
             assert "num_seeds=10" in job.overrides, job.name
 
 
+def test_plan_gives_each_run_its_scales_xla_flags():
+    o0 = "--xla_backend_optimization_level=0"
+    flags = lambda scale: {j.name: j.xla_flags for j in reproduce.plan(scale)}  # noqa: E731
+    assert set(flags("full").values()) == {""}
+    assert set(flags("tiny").values()) == {o0}
+    quick = flags("quick")
+    assert quick.pop("gpi_6a") == quick.pop("gpi_6b") == o0  # compile-bound evaluations only
+    assert set(quick.values()) == {""}
+
+
 @pytest.mark.parametrize(
     "scale,figures",
     [("huge", ("5a",)), ("quick", ("5c",)), ("quick", ())],
