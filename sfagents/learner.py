@@ -65,9 +65,10 @@ def optimizer(cfg: LearnerConfig) -> optax.GradientTransformation:
 
 
 def init(
-    agent: Agent, cfg: LearnerConfig, key: jax.Array, example: Transition, index=0
+    agent: Agent, cfg: LearnerConfig, key: jax.Array, example: Transition | None, index=0
 ) -> LearnerState:
-    """Fresh parameters and optimiser state; `example` is one unbatched transition and
+    """Fresh parameters and optimiser state; `example` is one unbatched transition (the
+    replay buffer's item; unused, and may be None, without replay) and
     `index` the seed's position in the run."""
     params = agent.init_params(key, index)
     return LearnerState(

@@ -200,6 +200,20 @@ class Trainer:
         s, agent = self.settings, self.agent
         key_learner, key_actor, key_run = jax.random.split(jax.random.key(seed), 3)
         actor_state = actor.init(agent, s.env, s.num_envs, key_actor)
+        example = None  # one transition's shapes, for the replay buffer only
+        if s.learner.replay_capacity > 0:
+            example = self._example_transition(key_learner, actor_state, key_run, index)
+        return SeedState(
+            learner=learner.init(agent, s.learner, key_learner, example, index),
+            actor=actor_state,
+            key=key_run,
+            ema=jnp.zeros((), jnp.float32),
+        )
+
+    def _example_transition(self, key_learner, actor_state, key_run, index):
+        """One unbatched transition of zeros (the replay buffer's item), from the shapes
+        of a one-step rollout (traced, never run)."""
+        s, agent = self.settings, self.agent
         example = jax.eval_shape(
             lambda: actor.rollout(
                 agent,
@@ -212,13 +226,7 @@ class Trainer:
                 s.epsilon,
             )[1]
         )
-        example = jax.tree.map(lambda x: jnp.zeros(x.shape[2:], x.dtype), example)
-        return SeedState(
-            learner=learner.init(agent, s.learner, key_learner, example, index),
-            actor=actor_state,
-            key=key_run,
-            ema=jnp.zeros((), jnp.float32),
-        )
+        return jax.tree.map(lambda x: jnp.zeros(x.shape[2:], x.dtype), example)
 
     def _init_fn(self, seeds: jax.Array, index: jax.Array) -> TrainState:
         return TrainState(
@@ -233,15 +241,13 @@ class Trainer:
         per_seed = parallel.per_seed(self.mesh)
         seeds = parallel.put(self.slots.seed, per_seed)
         index = parallel.put(self.slots.index, per_seed)
-        shardings = self.shardings(jax.eval_shape(self._init_fn, seeds, index))
-        return jax.jit(self._init_fn, out_shardings=shardings)(seeds, index)
-
-    def shardings(self, state: TrainState) -> PyTree:
-        per_seed = parallel.per_seed(self.mesh)
-        rep = parallel.replicated(self.mesh)
-        return TrainState(
-            seeds=jax.tree.map(lambda _: per_seed, state.seeds), env_steps=rep, num_evals=rep
+        # A prefix of the state's tree: every leaf of `seeds` is split over the seeds axis.
+        shardings = TrainState(
+            seeds=per_seed,
+            env_steps=parallel.replicated(self.mesh),
+            num_evals=parallel.replicated(self.mesh),
         )
+        return jax.jit(self._init_fn, out_shardings=shardings)(seeds, index)
 
     # -- the chunk -------------------------------------------------------------------------
     def _seed_chunk(self, seed: SeedState, env_steps: jax.Array, hypers: dict):
