@@ -35,11 +35,9 @@ def _set_cpu_devices(argv: list[str]) -> None:
 _set_cpu_devices(sys.argv)
 # Compiled programs are kept across runs (a resumed or repeated run starts in seconds);
 # JAX_COMPILATION_CACHE_DIR= (empty) turns it off.
-os.environ.setdefault(
-    "JAX_COMPILATION_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "sfagents", "jax")
-)
-if not os.environ["JAX_COMPILATION_CACHE_DIR"]:
-    del os.environ["JAX_COMPILATION_CACHE_DIR"]
+from launch.zygote import set_compilation_cache_default  # noqa: E402
+
+set_compilation_cache_default()
 
 from absl import app, flags, logging  # noqa: E402
 from ml_collections import config_flags  # noqa: E402

@@ -3,8 +3,9 @@
 `plan(scale, figures)` lists the training runs the chosen figures need, each an
 ordinary launcher job (`python -m launch.main --config=... --workdir=...`,
 with its checkpoints and resume), with the runs it depends on. `run_jobs`
-runs them as subprocesses, up to `parallel` at a time, skipping finished ones
-(their `results.json` exists) and resuming unfinished ones. `collect` reads
+runs them as processes (forked from `launch.zygote`), up to `parallel` at a
+time, skipping finished ones (their `results.json` exists) and resuming
+unfinished ones. `collect` reads
 the finished run directories into the figures' numbers and `write_report`
 writes REPORT.md, results.json and the PNGs. Nothing here trains or
 evaluates itself: every number comes from a run directory.
@@ -40,7 +41,6 @@ import json
 import math
 import os
 import shutil
-import subprocess
 import sys
 import time
 
@@ -270,6 +270,20 @@ def finished(runs: str, job: Job) -> bool:
     return os.path.exists(os.path.join(runs, job.name, "results.json"))
 
 
+# Runs side by side keep their operations on one thread each: XLA's CPU client otherwise
+# spreads a run's matmuls over every core, and two runs then fight over both cores. The
+# same numbers; at `quick` (two runs at a time, one device each) 200.2 and 219.1 s against
+# 212.3 and 228.4 s without, measured alternating (BENCHMARKS.md).
+SIDE_BY_SIDE_XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false"
+
+
+def job_flags(base: str, job: Job, parallel: int) -> str:
+    """A job's XLA_FLAGS: `base` (the caller's), the job's own, and, when `parallel` runs go
+    side by side, `SIDE_BY_SIDE_XLA_FLAGS`."""
+    side = SIDE_BY_SIDE_XLA_FLAGS if parallel > 1 else ""
+    return " ".join(f for f in (base, job.xla_flags, side) if f)
+
+
 def run_jobs(
     jobs: list[Job],
     runs: str,
@@ -280,33 +294,35 @@ def run_jobs(
 ) -> dict[str, dict]:
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
-    Each is `python -m launch.main ... --cpu_devices=devices` (with the job's
-    `xla_flags` added to XLA_FLAGS), its output in `logs/<name>.log`. A job that fails
-    stops new starts; the running ones finish, then `ReproduceError` names the
-    failed job and its log. Returns per job {"wall_s", "status": "ran" | "reused"}.
+    Each is `python -m launch.main ... --cpu_devices=devices` (XLA_FLAGS from
+    `job_flags`), forked from a `launch.zygote` that has the libraries imported, its
+    output in `logs/<name>.log`. A job that fails stops new starts; the running ones
+    finish, then `ReproduceError` names the failed job and its log. Returns per job
+    {"wall_s", "status": "ran" | "reused"}.
     """
     os.makedirs(logs, exist_ok=True)
     timings = {j.name: {"wall_s": 0.0, "status": "reused"} for j in jobs if finished(runs, j)}
     done = set(timings)
     pending = [j for j in jobs if j.name not in done]
-    running: dict[str, tuple[subprocess.Popen, float, object]] = {}
+    running: dict[str, tuple[object, float]] = {}
     failed: list[str] = []
     env = dict(os.environ, PYTHONPATH=REPO)
+    from launch import zygote as zygote_lib
+
+    zygote = zygote_lib.Zygote(REPO, env) if pending else None
     try:
         while pending or running:
             ready = [j for j in pending if all(n in done for n in j.needs)]
             while ready and len(running) < parallel and not failed:
                 job = ready.pop(0)
                 pending.remove(job)
-                log = open(os.path.join(logs, f"{job.name}.log"), "a")  # noqa: SIM115
-                argv = [sys.executable, "-m", "launch.main", *job.argv(runs)]
-                argv += ["--progress=false", f"--cpu_devices={devices}"]
-                log.write(" ".join(argv) + "\n")
-                log.flush()
-                flags = " ".join(f for f in (env.get("XLA_FLAGS", ""), job.xla_flags) if f)
+                log = os.path.join(logs, f"{job.name}.log")
+                argv = [*job.argv(runs), "--progress=false", f"--cpu_devices={devices}"]
+                with open(log, "a") as f:
+                    f.write(" ".join([sys.executable, "-m", "launch.main", *argv]) + "\n")
+                flags = job_flags(env.get("XLA_FLAGS", ""), job, parallel)
                 job_env = {**env, "XLA_FLAGS": flags} if flags else env
-                proc = subprocess.Popen(argv, cwd=REPO, env=job_env, stdout=log, stderr=log)
-                running[job.name] = (proc, time.time(), log)
+                running[job.name] = (zygote.start(argv, job_env, log), time.time())
                 echo(f"started {job.name}")
             if failed and not running:
                 break
@@ -315,10 +331,9 @@ def run_jobs(
                     f"jobs {[j.name for j in pending]} need runs that are not in the plan"
                 )
             time.sleep(0.1)
-            for name, (proc, start, log) in list(running.items()):
+            for name, (proc, start) in list(running.items()):
                 if proc.poll() is None:
                     continue
-                log.close()
                 del running[name]
                 if proc.returncode != 0:
                     failed.append(f"{name} (exit {proc.returncode})")
@@ -327,11 +342,12 @@ def run_jobs(
                 done.add(name)
                 echo(f"finished {name} in {timings[name]['wall_s']:.1f} s")
     finally:
-        for proc, _, _log in running.values():  # interrupted: let the runs checkpoint and stop
+        for proc, _ in running.values():  # interrupted: let the runs checkpoint and stop
             proc.terminate()
-        for proc, _, log in running.values():
+        for proc, _ in running.values():
             proc.wait()
-            log.close()
+        if zygote is not None:
+            zygote.close()
     if failed:
         name = failed[0].split(" ")[0]
         raise ReproduceError(

@@ -60,6 +60,15 @@ def test_plan_gives_each_run_its_scales_xla_flags():
     assert set(quick.values()) == {""}
 
 
+def test_runs_side_by_side_keep_their_ops_on_one_thread():
+    job = reproduce.Job("gpi_6a", "gpi_eval.py", xla_flags="--xla_backend_optimization_level=0")
+    one_thread = reproduce.SIDE_BY_SIDE_XLA_FLAGS
+    assert reproduce.job_flags("--a", job, 1) == "--a --xla_backend_optimization_level=0"
+    both = reproduce.job_flags("", job, 2).split()
+    assert both == ["--xla_backend_optimization_level=0", one_thread]
+    assert reproduce.job_flags("", reproduce.Job("x", "y.py"), 1) == ""
+
+
 @pytest.mark.parametrize(
     "scale,figures",
     [("huge", ("5a",)), ("quick", ("5c",)), ("quick", ())],
