@@ -51,6 +51,8 @@ def _run(request: dict) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a fresh interpreter
         os.environ.clear()
         os.environ.update(request["env"])
+        if request.get("cpus"):
+            os.sched_setaffinity(0, request["cpus"])
         log = os.open(request["log"], os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         null = os.open(os.devnull, os.O_RDONLY)
         for fd, target in ((null, 0), (log, 1), (log, 2)):
@@ -165,9 +167,12 @@ class Zygote:
             self.gone = True
             self.changed.notify_all()
 
-    def start(self, argv: list[str], env: dict, log: str, module: str = "launch.main") -> Run:
-        """Forks `python -m module *argv` with `env`, its output appended to `log`."""
-        request = {"argv": argv, "env": env, "log": log, "module": module}
+    def start(
+        self, argv: list[str], env: dict, log: str, module: str = "launch.main", cpus=()
+    ) -> Run:
+        """Forks `python -m module *argv` with `env`, its output appended to `log`, on the
+        CPU cores `cpus` (all when empty)."""
+        request = {"argv": argv, "env": env, "log": log, "module": module, "cpus": list(cpus)}
         with self.changed:
             started = len(self.pids)
             self.proc.stdin.write(json.dumps(request) + "\n")

@@ -270,11 +270,21 @@ def finished(runs: str, job: Job) -> bool:
     return os.path.exists(os.path.join(runs, job.name, "results.json"))
 
 
-# Runs side by side keep their operations on one thread each: XLA's CPU client otherwise
-# spreads a run's matmuls over every core, and two runs then fight over both cores. The
-# same numbers; at `quick` (two runs at a time, one device each) 200.2 and 219.1 s against
-# 212.3 and 228.4 s without, measured alternating (BENCHMARKS.md).
+# Runs side by side each get their own cores (`run_cores`) and keep their operations on one
+# thread: otherwise XLA's CPU client spreads a run's matmuls over every core and the runs
+# fight over all of them. The same numbers; at `quick` (two runs at a time, one device
+# each) the two together took the reproduction from 199.4-212.8 s to 149.7-161.5 s,
+# measured alternating (BENCHMARKS.md).
 SIDE_BY_SIDE_XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false"
+
+
+def run_cores(cores: list[int], busy: set[int], parallel: int) -> tuple[int, ...]:
+    """The cores a run starting now gets when `parallel` runs go side by side: an equal
+    share of `cores` that no running run holds (`busy`). One run at a time, or more runs
+    than cores: () (every core)."""
+    share = len(cores) // parallel if parallel > 1 else 0
+    free = [c for c in cores if c not in busy]
+    return tuple(free[:share]) if share and len(free) >= share else ()
 
 
 def job_flags(base: str, job: Job, parallel: int) -> str:
@@ -295,16 +305,16 @@ def run_jobs(
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
     Each is `python -m launch.main ... --cpu_devices=devices` (XLA_FLAGS from
-    `job_flags`), forked from a `launch.zygote` that has the libraries imported, its
-    output in `logs/<name>.log`. A job that fails stops new starts; the running ones
-    finish, then `ReproduceError` names the failed job and its log. Returns per job
-    {"wall_s", "status": "ran" | "reused"}.
+    `job_flags`, on the cores of `run_cores`), forked from a `launch.zygote` that has
+    the libraries imported, its output in `logs/<name>.log`. A job that fails stops new
+    starts; the running ones finish, then `ReproduceError` names the failed job and its
+    log. Returns per job {"wall_s", "status": "ran" | "reused"}.
     """
     os.makedirs(logs, exist_ok=True)
     timings = {j.name: {"wall_s": 0.0, "status": "reused"} for j in jobs if finished(runs, j)}
     done = set(timings)
     pending = [j for j in jobs if j.name not in done]
-    running: dict[str, tuple[object, float]] = {}
+    running: dict[str, tuple[object, float, tuple]] = {}
     failed: list[str] = []
     env = dict(os.environ, PYTHONPATH=REPO)
     from launch import zygote as zygote_lib
@@ -322,7 +332,9 @@ def run_jobs(
                     f.write(" ".join([sys.executable, "-m", "launch.main", *argv]) + "\n")
                 flags = job_flags(env.get("XLA_FLAGS", ""), job, parallel)
                 job_env = {**env, "XLA_FLAGS": flags} if flags else env
-                running[job.name] = (zygote.start(argv, job_env, log), time.time())
+                busy = {c for _, _, cpus in running.values() for c in cpus}
+                cpus = run_cores(sorted(os.sched_getaffinity(0)), busy, parallel)
+                running[job.name] = (zygote.start(argv, job_env, log, cpus=cpus), time.time(), cpus)
                 echo(f"started {job.name}")
             if failed and not running:
                 break
@@ -331,7 +343,7 @@ def run_jobs(
                     f"jobs {[j.name for j in pending]} need runs that are not in the plan"
                 )
             time.sleep(0.1)
-            for name, (proc, start) in list(running.items()):
+            for name, (proc, start, _) in list(running.items()):
                 if proc.poll() is None:
                     continue
                 del running[name]
@@ -342,9 +354,9 @@ def run_jobs(
                 done.add(name)
                 echo(f"finished {name} in {timings[name]['wall_s']:.1f} s")
     finally:
-        for proc, _ in running.values():  # interrupted: let the runs checkpoint and stop
+        for proc, _, _ in running.values():  # interrupted: let the runs checkpoint and stop
             proc.terminate()
-        for proc, _ in running.values():
+        for proc, _, _ in running.values():
             proc.wait()
         if zygote is not None:
             zygote.close()

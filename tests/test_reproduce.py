@@ -69,6 +69,15 @@ def test_runs_side_by_side_keep_their_ops_on_one_thread():
     assert reproduce.job_flags("", reproduce.Job("x", "y.py"), 1) == ""
 
 
+def test_runs_side_by_side_get_their_own_share_of_the_cores():
+    assert reproduce.run_cores([0, 1], set(), 1) == ()  # one at a time: every core
+    assert reproduce.run_cores([0, 1], set(), 2) == (0,)
+    assert reproduce.run_cores([0, 1], {0}, 2) == (1,)
+    assert reproduce.run_cores([0, 1, 2, 3], {0, 1}, 2) == (2, 3)
+    assert reproduce.run_cores([0, 1], set(), 3) == ()  # more runs than cores
+    assert reproduce.run_cores([0, 1], {0, 1}, 2) == ()  # nothing free: share them all
+
+
 @pytest.mark.parametrize(
     "scale,figures",
     [("huge", ("5a",)), ("quick", ("5c",)), ("quick", ())],

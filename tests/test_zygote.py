@@ -34,6 +34,19 @@ def test_each_run_gets_its_own_environment_flags_log_and_exit_code(tmp_path):
         z.close()
 
 
+def test_a_run_can_be_held_to_some_cores(tmp_path):
+    z = zygote_lib.Zygote(reproduce.REPO, _env())
+    try:
+        log = str(tmp_path / "cores.log")
+        core = sorted(os.sched_getaffinity(0))[-1]
+        run = z.start([], _env(), log, module="tests.zygote_probe", cpus=(core,))
+        assert run.wait() == 0
+        with open(log) as f:
+            assert f"cores=[{core}]" in f.read()
+    finally:
+        z.close()
+
+
 def test_a_run_that_raises_exits_1_with_its_traceback_in_its_log(tmp_path):
     z = zygote_lib.Zygote(reproduce.REPO, _env())
     try:
