@@ -8,8 +8,8 @@ rerunning after a stop (Ctrl-C, a crash) picks up where it left off. Then it
 writes DIR/REPORT.md, DIR/results.json and the figures' PNGs beside them.
 `--jobs` runs that many at a time, each on `--devices` CPU devices (default
 cores / jobs). The default is one run per core at the small scales, which are
-compile-bound (compilation is single-threaded, so two runs side by side keep
-both cores busy), and one run at a time on every core at `full`, which is
+compile-bound (compilation is single-threaded, so two runs side by side, each
+held to its own core, keep both cores busy), and one run at a time on every core at `full`, which is
 compute-bound. Which runs serve which figure,
 and what each scale changes: sfagents/reproduce.py.
 """
