@@ -155,17 +155,23 @@ class Zygote:
         self.reader.start()
 
     def _read(self) -> None:
-        for line in self.proc.stdout:
-            reply = json.loads(line)
+        try:
+            for line in self.proc.stdout:
+                try:
+                    reply = json.loads(line)
+                except json.JSONDecodeError:  # a library printed on the zygote's stdout
+                    sys.stderr.write(line)
+                    continue
+                with self.changed:
+                    if "pid" in reply:
+                        self.pids.append(reply["pid"])
+                    elif "exit" in reply:
+                        self.exits[reply["exit"]] = reply["code"]
+                    self.changed.notify_all()
+        finally:
             with self.changed:
-                if "pid" in reply:
-                    self.pids.append(reply["pid"])
-                else:
-                    self.exits[reply["exit"]] = reply["code"]
+                self.gone = True
                 self.changed.notify_all()
-        with self.changed:
-            self.gone = True
-            self.changed.notify_all()
 
     def start(
         self, argv: list[str], env: dict, log: str, module: str = "launch.main", cpus=()
