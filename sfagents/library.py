@@ -15,6 +15,7 @@ e.g. "phi": the environment's true features), `env` (EnvParams fields),
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -176,16 +177,13 @@ def select(library: Library, indices) -> Library:
             f"policy indices {indices} are invalid: allowed distinct values in 0..{total - 1}"
         )
     starts = np.cumsum([0] + [len(m.policies) for m in library.members])
-    members = []
-    for i in indices:  # one member per maximal run of consecutive picks from one member
-        k = int(np.searchsorted(starts, i, side="right") - 1)
-        if members and members[-1][0] == k:
-            members[-1][1].append(i - starts[k])
-        else:
-            members.append((k, [i - starts[k]]))
-    return library._replace(
-        members=tuple(_keep_policies(library.members[k], local) for k, local in members)
-    )
+    owner = lambda i: int(np.searchsorted(starts, i, side="right") - 1)  # noqa: E731
+    # One member per maximal run of consecutive picks from one member.
+    members = [
+        _keep_policies(library.members[k], [i - starts[k] for i in run])
+        for k, run in itertools.groupby(indices, key=owner)
+    ]
+    return library._replace(members=tuple(members))
 
 
 def _keep_policies(member: Member, local: list[int]) -> Member:

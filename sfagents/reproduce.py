@@ -273,8 +273,8 @@ def finished(runs: str, job: Job) -> bool:
 # Runs side by side each get their own cores (`run_cores`) and keep their operations on one
 # thread: otherwise XLA's CPU client spreads a run's matmuls over every core and the runs
 # fight over all of them. The same numbers; at `quick` (two runs at a time, one device
-# each) the two together took the reproduction from 199.4-212.8 s to 149.7-161.5 s,
-# measured alternating (BENCHMARKS.md).
+# each) the two together took the reproduction from 199.7-216.8 s (the code before them)
+# to 149.7-161.6 s, measured alternating (BENCHMARKS.md).
 SIDE_BY_SIDE_XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false"
 
 
