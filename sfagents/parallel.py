@@ -39,6 +39,21 @@ def replicated(mesh: Mesh) -> NamedSharding:
     return NamedSharding(mesh, PartitionSpec())
 
 
+COLLECTIVES = ("all-gather", "all-reduce", "all-to-all", "collective-permute", "reduce-scatter")
+
+
+def collectives(compiled) -> list[str]:
+    """The cross-device collectives in a compiled program (`jit(f).lower(...).compile()`).
+
+    The seeds of a run are independent, so a program over seeds sharded on the mesh needs
+    none: every device steps its own seeds. An op the SPMD partitioner cannot split along
+    the seeds (`lax.top_k` is one) instead gathers every seed onto every device, which makes
+    the devices wait for each other and repeat each other's work.
+    """
+    text = compiled.as_text()
+    return [c for c in COLLECTIVES if f" {c}(" in text or f" {c}-start(" in text]
+
+
 def global_mesh(num_slots: int) -> Mesh:
     """A mesh over every device of every process (a sweep group; `num_slots` must be a
     multiple of their number). Devices are ordered by process, so each process holds one

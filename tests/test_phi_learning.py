@@ -6,7 +6,7 @@ import jax
 import numpy as np
 
 from configs import phi_learning as phi_config
-from sfagents import config, feature_learning, library, phi_learning, train
+from sfagents import config, feature_learning, library, parallel, phi_learning, train
 
 
 def tiny(dim=3):
@@ -69,3 +69,17 @@ def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
     assert np.isfinite(info_1["final_train_loss"]["mean"])  # it trained
     for key in ("final_train_loss", "heldout_w3_mse"):
         np.testing.assert_allclose(info_1[key]["mean"], info_2[key]["mean"], rtol=1e-4)
+
+
+def test_feature_regression_sharded_has_no_collective():
+    """Its seeds are independent: each device collects and regresses only its own (the
+    environment's reset and the balanced subset's sorts split over the seeds)."""
+    s = feature_learning.Settings(dim=2, iterations=4, fill_iterations=2)
+    seeds = parallel.put(np.arange(2, dtype=np.uint32), parallel.per_seed(parallel.seed_mesh(2, 2)))
+    compiled = (
+        jax.jit(jax.vmap(lambda seed: feature_learning.train(jax.random.key(seed), s)))
+        .lower(seeds)
+        .compile()
+    )
+    assert "_spmd" in compiled.as_text()
+    assert parallel.collectives(compiled) == []

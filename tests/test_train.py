@@ -75,6 +75,15 @@ def test_sharded_over_two_devices_equals_one_device():
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
+def test_sharded_seeds_never_communicate_inside_a_chunk():
+    """Each device steps only its own seeds: the sharded chunk has no collective (a top-k in
+    the environment's reset once gathered every seed's draws at every episode start)."""
+    two = train.Trainer(settings(), mesh=parallel.seed_mesh(2, 2))
+    compiled = two._chunk.lower(two.init(), two._hypers).compile()
+    assert "_spmd" in compiled.as_text()  # partitioned over the two devices
+    assert parallel.collectives(compiled) == []
+
+
 def test_vmapped_seeds_equal_separate_runs():
     both = train.Trainer(settings(num_seeds=2, seed=0))
     alone = train.Trainer(settings(num_seeds=1, seed=1))

@@ -127,8 +127,8 @@ class State(NamedTuple):
 def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, State]:
     """A fresh episode: objects placed one by one on uniform free cells, then the agent.
 
-    Drawing `num_objects + 1` distinct cells in random order (top-k of iid
-    uniforms over the 100 walkable cells) is the same distribution as placing
+    Drawing `num_objects + 1` distinct cells in random order (the cells of the
+    largest iid uniforms over the 100 walkable cells) is the same distribution as placing
     them one at a time uniformly among the cells still free. Types are iid
     uniform over `num_types`, so with two types the counts are Binomial(10, 1/2).
 
@@ -137,7 +137,10 @@ def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, State]:
     """
     key_cells, key_types = jax.random.split(key)
     n = params.num_objects
-    _, order = jax.lax.top_k(jax.random.uniform(key_cells, (FREE_CELLS.size,)), n + 1)
+    # The n + 1 largest uniforms, largest first and ties to the lower index: what
+    # `lax.top_k` gives, bit for bit, but a stable sort, which the SPMD partitioner splits
+    # over sharded seeds (for top-k it gathers every seed onto every device at every reset).
+    order = jnp.argsort(-jax.random.uniform(key_cells, (FREE_CELLS.size,)))[: n + 1]
     cells = jnp.asarray(FREE_CELLS)[order]
     types = jax.random.randint(key_types, (n,), 0, params.num_types)
     grid = jnp.zeros(ARENA * ARENA, jnp.int8).at[cells[:n]].set((types + 1).astype(jnp.int8))
