@@ -679,3 +679,18 @@ def test_vmap_over_envs_equals_separate_runs():
     for i in range(n):
         single = jax.device_get(rollout(seeds_[i], actions[i], PARAMS_RESPAWN))
         jax.tree.map(lambda b, s, i=i: np.testing.assert_array_equal(b[i], s), batched, single)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    values=st.lists(st.integers(0, 5), min_size=1, max_size=30),
+    k=st.integers(1, 30),
+)
+def test_largest_is_top_k_ties_to_the_lower_index(values, k):
+    """`largest` (the reset's cell draw) gives `lax.top_k`'s indices, ties included; many
+    ties here, since the values are small integers."""
+    k = min(k, len(values))
+    x = jnp.asarray(values, jnp.float32)
+    expected = sorted(range(len(values)), key=lambda i: (-values[i], i))[:k]
+    np.testing.assert_array_equal(scavenger.largest(x, k), expected)
+    np.testing.assert_array_equal(scavenger.largest(x, k), jax.lax.top_k(x, k)[1])

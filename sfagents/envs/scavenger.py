@@ -124,6 +124,25 @@ class State(NamedTuple):
     t: jax.Array
 
 
+def largest(x: jax.Array, k: int) -> jax.Array:
+    """Indices of the k largest entries of x [n], largest first, ties to the lower index:
+    int32 [k], what `lax.top_k` gives, bit for bit.
+
+    Computed from ranks (rank_i = #{j : x_j > x_i, or x_j = x_i and j < i}) by n x n
+    comparisons: elementwise work, which the SPMD partitioner splits over sharded seeds.
+    It cannot split `lax.top_k`. For that, at every reset, each device gathered every
+    seed's draws, so the devices (or the processes of a `jax.distributed` sweep) waited
+    for each other and each did all the seeds' top-k.
+
+    For 50 environments the comparisons cost about as much as `lax.top_k` over twice as
+    many, which is what each of two devices did, and about a third of a stable sort.
+    """
+    i = jnp.arange(x.shape[0])
+    before = (x[None, :] > x[:, None]) | ((x[None, :] == x[:, None]) & (i[None, :] < i[:, None]))
+    rank = jnp.sum(before, axis=1)
+    return jnp.sum(jnp.where(rank[None, :] == jnp.arange(k)[:, None], i[None, :], 0), axis=1)
+
+
 def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, State]:
     """A fresh episode: objects placed one by one on uniform free cells, then the agent.
 
@@ -137,10 +156,7 @@ def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, State]:
     """
     key_cells, key_types = jax.random.split(key)
     n = params.num_objects
-    # The n + 1 largest uniforms, largest first and ties to the lower index: what
-    # `lax.top_k` gives, bit for bit, but a stable sort, which the SPMD partitioner splits
-    # over sharded seeds (for top-k it gathers every seed onto every device at every reset).
-    order = jnp.argsort(-jax.random.uniform(key_cells, (FREE_CELLS.size,)))[: n + 1]
+    order = largest(jax.random.uniform(key_cells, (FREE_CELLS.size,)), n + 1)
     cells = jnp.asarray(FREE_CELLS)[order]
     types = jax.random.randint(key_types, (n,), 0, params.num_types)
     grid = jnp.zeros(ARENA * ARENA, jnp.int8).at[cells[:n]].set((types + 1).astype(jnp.int8))
