@@ -683,13 +683,13 @@ def test_vmap_over_envs_equals_separate_runs():
 
 @settings(max_examples=40, deadline=None)
 @given(
-    values=st.lists(st.integers(0, 5), min_size=1, max_size=30),
-    k=st.integers(1, 30),
+    values=st.lists(st.integers(0, 5), min_size=100, max_size=100),
+    k=st.sampled_from((1, 11, 100)),
 )
 def test_largest_is_top_k_ties_to_the_lower_index(values, k):
-    """`largest` (the reset's cell draw) gives `lax.top_k`'s indices, ties included; many
-    ties here, since the values are small integers."""
-    k = min(k, len(values))
+    """`largest` (the reset's cell draw: 11 of the 100 free cells) gives `lax.top_k`'s
+    indices, ties included; many ties here, since the values are small integers. Three k
+    and one length, so that the test compiles a few programs, not one per example."""
     x = jnp.asarray(values, jnp.float32)
     expected = sorted(range(len(values)), key=lambda i: (-values[i], i))[:k]
     np.testing.assert_array_equal(scavenger.largest(x, k), expected)
