@@ -2,6 +2,15 @@
 
 Weights are truncated normal (at two standard deviations) with stddev
 1/sqrt(fan_in); biases are zero.
+
+The first layer reads only the 361 of the 484 inputs that some observation makes nonzero
+(`scavenger.nonzero_inputs`): the other 123 are 0 in every state, so in the reference's
+[484, 64] kernel their rows never contribute, get a zero gradient at every step, and stay
+where they were initialised (Adam's update of a parameter whose gradients were all zero is
+0). The kernel here is the other rows, [361, 64], drawn as those rows of the reference's
+[484, 64] initialisation (fan_in 484). It computes the same function and takes the same
+steps as the reference's layer, up to the float summation order of the first product
+(tests/test_networks.py), on 25% less work in the largest layer.
 """
 
 from __future__ import annotations
@@ -12,6 +21,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from sfagents.envs import scavenger
+
 
 def fan_in_truncated_normal(key: jax.Array, shape, dtype=jnp.float32) -> jax.Array:
     """Truncated normal in [-2, 2] standard deviations, scaled by 1/sqrt(fan_in = shape[0])."""
@@ -19,8 +30,18 @@ def fan_in_truncated_normal(key: jax.Array, shape, dtype=jnp.float32) -> jax.Arr
     return jax.random.truncated_normal(key, -2.0, 2.0, shape, dtype) * stddev
 
 
+def rows_of(rows, num_inputs: int):
+    """An initialiser of a kernel [len(rows), N]: those rows of a fan-in draw [num_inputs, N]."""
+
+    def init(key: jax.Array, shape, dtype=jnp.float32) -> jax.Array:
+        return fan_in_truncated_normal(key, (num_inputs, *shape[1:]), dtype)[rows]
+
+    return init
+
+
 class MLP(nn.Module):
-    """Flattens the last three axes (an image [11, 11, C]) and applies the torso and a linear head.
+    """Flattens the last three axes (an image [11, 11, C]), keeps the inputs that can be
+    nonzero (module docstring), and applies the torso and a linear head.
 
     Attributes:
       hidden: widths of the ReLU layers, (64, 128) in the reference.
@@ -32,9 +53,15 @@ class MLP(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
+        if obs.shape[-3:-1] != (scavenger.ARENA, scavenger.ARENA):
+            raise ValueError(f"MLP: observation shape {obs.shape} is not [..., 11, 11, C]")
+        rows = scavenger.nonzero_inputs(obs.shape[-1])
         x = obs.reshape(*obs.shape[:-3], -1)
-        for width in self.hidden:
-            x = nn.relu(nn.Dense(width, kernel_init=fan_in_truncated_normal)(x))
+        first = rows_of(rows, x.shape[-1])
+        x = x[..., rows]
+        for i, width in enumerate(self.hidden):
+            init = first if i == 0 else fan_in_truncated_normal
+            x = nn.relu(nn.Dense(width, kernel_init=init)(x))
         return nn.Dense(self.num_outputs, kernel_init=fan_in_truncated_normal)(x)
 
 

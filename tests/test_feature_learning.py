@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from sfagents import feature_learning as fl
+from sfagents.envs import scavenger
 from sfagents.envs.scavenger import EnvParams
 
 ARENA, CHANNELS, A = 11, 4, 4
@@ -262,10 +263,11 @@ def test_add_with_no_pickups_adds_nothing():
 
 
 def _synthetic(rng, n):
-    """Random binary images and actions with known features phi_k(s, a) = obs[a, 0, k]."""
+    """Random binary images and actions with known features phi_k(s, a) = obs[a + 1, 0, k]
+    (row 0 is left out: the agent stands at [0, 0], where no object ever is)."""
     obs = _random_obs(rng, n)
     action = rng.integers(0, A, n).astype(np.int32)
-    phi = obs[np.arange(n), action, 0, :2]
+    phi = obs[np.arange(n), action + 1, 0, :2]
     return obs, action, phi
 
 
@@ -315,7 +317,7 @@ def test_multitask_step_leaves_unit_columns_and_a_zero_column_zero():
 
 
 def test_multitask_step_decreases_the_loss_on_a_fixed_batch():
-    """128 samples of the learnable rule phi_k(s, a) = obs[a, 0, k]; lr 1e-2 (3e-3 also gets
+    """128 samples of the learnable rule phi_k(s, a) = obs[a + 1, 0, k]; lr 1e-2 (3e-3 also gets
     there, after a longer plateau) for 600 steps."""
     rng = np.random.default_rng(6)
     net = fl.model(2)
@@ -346,8 +348,8 @@ def test_multitask_step_decreases_the_loss_on_a_fixed_batch():
 
 
 def test_learned_features_span_the_true_features_on_held_out_data():
-    """phi_true_k(s, a) = obs[a, 0, k] (k in {0, 1}) on random binary 11 x 11 x 4 images, rewards
-    r_j = phi_true . w_j of the four training tasks. After 3,000 multitask steps (batches of
+    """phi_true_k(s, a) = obs[a + 1, 0, k] (k in {0, 1}) on random binary 11 x 11 x 4 images,
+    rewards r_j = phi_true . w_j of the four training tasks. After 3,000 multitask steps (batches of
     128, lr 3e-3) the column space of phi_tilde over 2,048 held-out samples is within 5
     degrees of phi_true's (observed ~0.5 degree); an untrained model's is ~88 degrees away.
     The held-out task w3 = [1, -1] is then regressed on phi_tilde almost exactly.
@@ -543,6 +545,7 @@ def _oracle_params(dim, scale=40.0):
             k1[unit, unit] = 1.0
             k2[unit, a * dim + k] = scale
             b2[a * dim + k] = -scale / 2
+    k0 = k0[scavenger.nonzero_inputs(CHANNELS)]  # the rows of the inputs the network reads
     layers = params["params"]
     new = {
         "Dense_0": {"kernel": k0, "bias": np.zeros(64, np.float32)},

@@ -16,7 +16,7 @@ from launcher import launch
 
 from sfagents import actor, gpi, learner, networks
 from sfagents.agents import dqn, omega
-from sfagents.envs import wrappers
+from sfagents.envs import scavenger, wrappers
 from sfagents.envs.scavenger import EnvParams
 from sfagents.types import Transition
 
@@ -51,11 +51,14 @@ def observations(seed, n, env=ENV):
 
 
 def np_q(q_params, obs):
-    """numpy forward pass of the Q-network: flatten -> 64 -> ReLU -> 128 -> ReLU -> 8."""
+    """numpy forward pass of the Q-network: flatten(484) -> 64 -> ReLU -> 128 -> ReLU -> 8, with
+    zero rows in the first kernel for the inputs it leaves out (always 0, see networks.py)."""
     p = jax.tree.map(np.asarray, q_params)["params"]
     x = np.asarray(obs, np.float64).reshape(*np.shape(obs)[:-3], -1)
-    for name in ("Dense_0", "Dense_1"):
-        x = np.maximum(x @ p[name]["kernel"] + p[name]["bias"], 0.0)
+    first = np.zeros((x.shape[-1], p["Dense_0"]["kernel"].shape[1]))
+    first[scavenger.nonzero_inputs(np.shape(obs)[-1])] = p["Dense_0"]["kernel"]
+    for name, kernel in (("Dense_0", first), ("Dense_1", p["Dense_1"]["kernel"])):
+        x = np.maximum(x @ kernel + p[name]["bias"], 0.0)
     return x @ p["Dense_2"]["kernel"] + p["Dense_2"]["bias"]
 
 
@@ -84,7 +87,7 @@ def test_preferences_order_and_eight_q_outputs(library_params):
     agent = make_agent(library_params)
     params = agent.init_params(jax.random.key(0), 0)
     shapes = jax.tree.map(lambda x: x.shape, params["q"])["params"]
-    assert shapes["Dense_0"]["kernel"] == (484, 64)
+    assert shapes["Dense_0"]["kernel"] == (361, 64)  # the 484 inputs less the 123 always 0
     assert shapes["Dense_1"]["kernel"] == (64, 128)
     assert shapes["Dense_2"]["kernel"] == (128, 8) and shapes["Dense_2"]["bias"] == (8,)
     obs = observations(0, 3)

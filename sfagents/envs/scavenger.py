@@ -246,6 +246,20 @@ def observe(state: State, params: EnvParams) -> jax.Array:
     return obs + agent_plane
 
 
+def nonzero_inputs(num_channels: int) -> np.ndarray:
+    """Flat indices into the observation [11 * 11 * C] of the entries that are not 0 in every state.
+
+    The agent is always drawn at [0, 0], and no object or wall is ever there (a pickup removes
+    the object, and a respawn never lands on the agent). So the agent channel is 1 at [0, 0]
+    and 0 elsewhere, and the other channels are 0 at [0, 0]: of the 121 * C entries, these
+    1 + 120 * (C - 1) (361 for C = 4) are the only ones that are ever nonzero. Sorted.
+    """
+    flat = np.arange(ARENA * ARENA * num_channels).reshape(ARENA * ARENA, num_channels)
+    agent = num_channels - 2
+    varying = np.delete(flat[1:], agent, axis=1).ravel()
+    return np.sort(np.concatenate([[flat[0, agent]], varying])).astype(np.int32)
+
+
 # RGB colours of the rendering: empty floor, wall, agent, then one per object type.
 _FLOOR, _WALL_RGB, _AGENT = (235, 235, 235), (60, 60, 60), (40, 110, 220)
 _TYPE_RGB = ((220, 60, 50), (40, 160, 70), (230, 170, 30), (150, 60, 180))

@@ -1,0 +1,80 @@
+"""The networks' first layer leaves out the inputs that are 0 in every observation: checked
+against SPEC section 2's network written layer for layer on all 484 inputs."""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from sfagents import networks
+from sfagents.envs import scavenger
+
+ENV = scavenger.EnvParams()
+
+
+class Reference(nn.Module):
+    """flatten(484) -> Dense 64 -> ReLU -> Dense 128 -> ReLU -> Dense: SPEC section 2's words."""
+
+    num_outputs: int
+
+    @nn.compact
+    def __call__(self, obs):
+        x = obs.reshape(*obs.shape[:-3], -1)
+        for width in (64, 128):
+            x = nn.relu(nn.Dense(width, kernel_init=networks.fan_in_truncated_normal)(x))
+        return nn.Dense(self.num_outputs, kernel_init=networks.fan_in_truncated_normal)(x)
+
+
+def observations(key, n):
+    return jax.vmap(scavenger.reset, in_axes=(0, None))(jax.random.split(key, n), ENV)[0]
+
+
+def test_mlp_trains_like_the_reference_on_all_484_inputs():
+    """Same initial weights on the kept rows; after 30 Adam steps on a regression the kept rows,
+    the other layers and the outputs agree, and the reference's left-out rows have not moved."""
+    ours, ref = networks.MLP((64, 128), 8), Reference(8)
+    obs0 = jnp.zeros(ENV.obs_shape)
+    p_ours, p_ref = ours.init(jax.random.key(3), obs0), ref.init(jax.random.key(3), obs0)
+    rows = scavenger.nonzero_inputs(ENV.num_channels)
+    left_out = np.setdiff1d(np.arange(484), rows)
+    k0 = np.asarray(p_ref["params"]["Dense_0"]["kernel"])
+    assert p_ours["params"]["Dense_0"]["kernel"].shape == (361, 64) and len(left_out) == 123
+    np.testing.assert_array_equal(p_ours["params"]["Dense_0"]["kernel"], k0[rows])
+
+    opt = optax.adam(3e-3)
+
+    def train(net, params, key):
+        state = opt.init(params)
+
+        def step(carry, key):
+            params, state = carry
+            key_obs, key_y = jax.random.split(key)
+            obs = observations(key_obs, 32)
+            y = jax.random.normal(key_y, (32, 8))
+            grads = jax.grad(lambda p: jnp.sum((net.apply(p, obs) - y) ** 2))(params)
+            updates, state = opt.update(grads, state, params)
+            return (optax.apply_updates(params, updates), state), None
+
+        return jax.lax.scan(step, (params, state), jax.random.split(key, 30))[0][0]
+
+    t_ours, t_ref = train(ours, p_ours, jax.random.key(9)), train(ref, p_ref, jax.random.key(9))
+    k_ref = np.asarray(t_ref["params"]["Dense_0"]["kernel"])
+    np.testing.assert_array_equal(k_ref[left_out], k0[left_out])
+    assert not np.allclose(k_ref[rows], k0[rows])  # the kept rows did train
+    np.testing.assert_allclose(t_ours["params"]["Dense_0"]["kernel"], k_ref[rows], atol=2e-6)
+    for name in ("Dense_1", "Dense_2"):
+        for leaf in ("kernel", "bias"):
+            np.testing.assert_allclose(
+                t_ours["params"][name][leaf], t_ref["params"][name][leaf], atol=2e-6
+            )
+    obs = observations(jax.random.key(11), 64)
+    np.testing.assert_allclose(ours.apply(t_ours, obs), ref.apply(t_ref, obs), atol=1e-5)
+
+
+def test_mlp_refuses_an_image_that_is_not_11_by_11():
+    with pytest.raises(ValueError, match=r"observation shape \(2, 10, 11, 4\) is not"):
+        networks.MLP((64,), 4).init(jax.random.key(0), jnp.zeros((2, 10, 11, 4)))
