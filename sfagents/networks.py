@@ -15,6 +15,7 @@ steps as the reference's layer, up to the float summation order of the first pro
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import flax.linen as nn
@@ -55,10 +56,9 @@ class MLP(nn.Module):
     def __call__(self, obs: jax.Array) -> jax.Array:
         if obs.shape[-3:-1] != (scavenger.ARENA, scavenger.ARENA):
             raise ValueError(f"MLP: observation shape {obs.shape} is not [..., 11, 11, C]")
-        rows = scavenger.nonzero_inputs(obs.shape[-1])
-        x = obs.reshape(*obs.shape[:-3], -1)
-        first = rows_of(rows, x.shape[-1])
-        x = x[..., rows]
+        num_inputs = math.prod(obs.shape[-3:])  # 484, the reference's fan-in
+        first = rows_of(scavenger.nonzero_inputs(obs.shape[-1]), num_inputs)
+        x = scavenger.nonzero_part(obs)
         for i, width in enumerate(self.hidden):
             init = first if i == 0 else fan_in_truncated_normal
             x = nn.relu(nn.Dense(width, kernel_init=init)(x))

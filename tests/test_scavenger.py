@@ -473,6 +473,10 @@ def test_nonzero_inputs_are_the_entries_some_state_sets(num_types):
     assert len(rows) == 1 + 120 * (params.num_channels - 1)
     agent_at_origin = params.num_types  # flat index of [0, 0, agent channel]
     assert (obs.reshape(len(obs), -1)[:, agent_at_origin] == 1.0).all()
+    # nonzero_part cuts out the same entries in the same order, here on values that are not
+    # an observation's, so that any entry out of place shows
+    noise = jax.random.uniform(jax.random.key(1), (3, 2, *params.obs_shape))
+    np.testing.assert_array_equal(scavenger.nonzero_part(noise), noise.reshape(3, 2, -1)[..., rows])
 
 
 def test_observation_hand_example():

@@ -260,6 +260,18 @@ def nonzero_inputs(num_channels: int) -> np.ndarray:
     return np.sort(np.concatenate([[flat[0, agent]], varying])).astype(np.int32)
 
 
+def nonzero_part(obs: jax.Array) -> jax.Array:
+    """obs [..., 11, 11, C] -> [..., 1 + 120 * (C - 1)]: the entries at `nonzero_inputs(C)` of
+    the flattened image, in that order, cut out with slices (cheaper than a gather)."""
+    num_channels = obs.shape[-1]
+    agent = num_channels - 2
+    cells = obs.reshape(*obs.shape[:-3], ARENA * ARENA, num_channels)
+    rest = jnp.concatenate([cells[..., 1:, :agent], cells[..., 1:, agent + 1 :]], axis=-1)
+    return jnp.concatenate(
+        [cells[..., 0, agent : agent + 1], rest.reshape(*rest.shape[:-2], -1)], axis=-1
+    )
+
+
 # RGB colours of the rendering: empty floor, wall, agent, then one per object type.
 _FLOOR, _WALL_RGB, _AGENT = (235, 235, 235), (60, 60, 60), (40, 110, 220)
 _TYPE_RGB = ((220, 60, 50), (40, 160, 70), (230, 170, 30), (150, 60, 180))
