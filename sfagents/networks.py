@@ -4,7 +4,7 @@ Weights are truncated normal (at two standard deviations) with stddev
 1/sqrt(fan_in); biases are zero.
 
 The first layer reads only the 361 of the 484 inputs that some observation makes nonzero
-(`scavenger.nonzero_inputs`): the other 123 are 0 in every state, so in the reference's
+(`scavenger.nonzero_part`): the other 123 are 0 in every state, so in the reference's
 [484, 64] kernel their rows never contribute, get a zero gradient at every step, and stay
 where they were initialised (Adam's update of a parameter whose gradients were all zero is
 0). The kernel here is the other rows, [361, 64], drawn as those rows of the reference's
@@ -31,11 +31,13 @@ def fan_in_truncated_normal(key: jax.Array, shape, dtype=jnp.float32) -> jax.Arr
     return jax.random.truncated_normal(key, -2.0, 2.0, shape, dtype) * stddev
 
 
-def rows_of(rows, num_inputs: int):
-    """An initialiser of a kernel [len(rows), N]: those rows of a fan-in draw [num_inputs, N]."""
+def nonzero_rows(obs_shape):
+    """An initialiser of the first kernel [361, N]: the rows of the inputs `nonzero_part`
+    keeps, cut from the reference's fan-in draw [484, N] (fan_in 484)."""
 
     def init(key: jax.Array, shape, dtype=jnp.float32) -> jax.Array:
-        return fan_in_truncated_normal(key, (num_inputs, *shape[1:]), dtype)[rows]
+        full = fan_in_truncated_normal(key, (math.prod(obs_shape), shape[-1]), dtype)
+        return scavenger.nonzero_part(full.T.reshape(shape[-1], *obs_shape)).T
 
     return init
 
@@ -56,11 +58,9 @@ class MLP(nn.Module):
     def __call__(self, obs: jax.Array) -> jax.Array:
         if obs.shape[-3:-1] != (scavenger.ARENA, scavenger.ARENA):
             raise ValueError(f"MLP: observation shape {obs.shape} is not [..., 11, 11, C]")
-        num_inputs = math.prod(obs.shape[-3:])  # 484, the reference's fan-in
-        first = rows_of(scavenger.nonzero_inputs(obs.shape[-1]), num_inputs)
         x = scavenger.nonzero_part(obs)
         for i, width in enumerate(self.hidden):
-            init = first if i == 0 else fan_in_truncated_normal
+            init = nonzero_rows(obs.shape[-3:]) if i == 0 else fan_in_truncated_normal
             x = nn.relu(nn.Dense(width, kernel_init=init)(x))
         return nn.Dense(self.num_outputs, kernel_init=fan_in_truncated_normal)(x)
 

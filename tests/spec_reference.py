@@ -19,6 +19,19 @@ SPEC_MOVES = {0: (0, 1), 1: (0, -1), 2: (-1, 0), 3: (1, 0)}
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 
 
+def nonzero_inputs(num_channels: int) -> np.ndarray:
+    """Flat indices into the flattened observation [11 * 11 * C] of the entries that some
+    state sets, from the spec: all but the agent channel away from [0, 0] (the agent is
+    always drawn there) and the other channels at [0, 0] (nothing else is ever under it)."""
+    index = np.arange(ARENA * ARENA * num_channels).reshape(ARENA, ARENA, num_channels)
+    agent = num_channels - 2  # channels [types..., agent, wall]
+    keep = np.ones(index.shape, bool)
+    keep[..., agent] = False
+    keep[0, 0, :] = False
+    keep[0, 0, agent] = True
+    return index[keep]
+
+
 # --------------------------------------------------------------------------
 # Helpers: hand-built states and numpy references written from the spec.
 # --------------------------------------------------------------------------

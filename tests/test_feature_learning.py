@@ -14,9 +14,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from spec_reference import nonzero_inputs
 
 from sfagents import feature_learning as fl
-from sfagents.envs import scavenger
 from sfagents.envs.scavenger import EnvParams
 
 ARENA, CHANNELS, A = 11, 4, 4
@@ -545,7 +545,7 @@ def _oracle_params(dim, scale=40.0):
             k1[unit, unit] = 1.0
             k2[unit, a * dim + k] = scale
             b2[a * dim + k] = -scale / 2
-    k0 = k0[scavenger.nonzero_inputs(CHANNELS)]  # the rows of the inputs the network reads
+    k0 = k0[nonzero_inputs(CHANNELS)]  # the rows of the inputs the network reads
     layers = params["params"]
     new = {
         "Dense_0": {"kernel": k0, "bias": np.zeros(64, np.float32)},

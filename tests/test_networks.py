@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from spec_reference import nonzero_inputs
 
 from sfagents import networks
 from sfagents.envs import scavenger
@@ -39,7 +40,7 @@ def test_mlp_trains_like_the_reference_on_all_484_inputs():
     ours, ref = networks.MLP((64, 128), 8), Reference(8)
     obs0 = jnp.zeros(ENV.obs_shape)
     p_ours, p_ref = ours.init(jax.random.key(3), obs0), ref.init(jax.random.key(3), obs0)
-    rows = scavenger.nonzero_inputs(ENV.num_channels)
+    rows = nonzero_inputs(ENV.num_channels)
     left_out = np.setdiff1d(np.arange(484), rows)
     k0 = np.asarray(p_ref["params"]["Dense_0"]["kernel"])
     assert p_ours["params"]["Dense_0"]["kernel"].shape == (361, 64) and len(left_out) == 123

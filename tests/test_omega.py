@@ -13,10 +13,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from launcher import launch
+from spec_reference import nonzero_inputs
 
 from sfagents import actor, gpi, learner, networks
 from sfagents.agents import dqn, omega
-from sfagents.envs import scavenger, wrappers
+from sfagents.envs import wrappers
 from sfagents.envs.scavenger import EnvParams
 from sfagents.types import Transition
 
@@ -56,7 +57,7 @@ def np_q(q_params, obs):
     p = jax.tree.map(np.asarray, q_params)["params"]
     x = np.asarray(obs, np.float64).reshape(*np.shape(obs)[:-3], -1)
     first = np.zeros((x.shape[-1], p["Dense_0"]["kernel"].shape[1]))
-    first[scavenger.nonzero_inputs(np.shape(obs)[-1])] = p["Dense_0"]["kernel"]
+    first[nonzero_inputs(np.shape(obs)[-1])] = p["Dense_0"]["kernel"]
     for name, kernel in (("Dense_0", first), ("Dense_1", p["Dense_1"]["kernel"])):
         x = np.maximum(x @ kernel + p[name]["bias"], 0.0)
     return x @ p["Dense_2"]["kernel"] + p["Dense_2"]["bias"]

@@ -26,6 +26,7 @@ from spec_reference import (  # noqa: I001
     SPEC_WALL,
     UP,
     make_state,
+    nonzero_inputs,
     reference_move,
     reference_obs,
 )
@@ -457,7 +458,8 @@ def test_observation_is_egocentric(agent):
 @pytest.mark.parametrize("num_types", [2, 3])
 def test_nonzero_inputs_are_the_entries_some_state_sets(num_types):
     """Over many random states, the observation entries ever nonzero are exactly
-    `nonzero_inputs`: none outside it is ever set, and every one inside it is set somewhere."""
+    the spec's `nonzero_inputs`: none outside it is ever set, and every one inside it is set
+    somewhere; `nonzero_part` cuts out exactly those, in order."""
     params = EnvParams(num_types=num_types, w=(1.0,) * num_types, respawn=True)
     n = 3000
     keys = jax.random.split(jax.random.key(7), 2)
@@ -468,7 +470,7 @@ def test_nonzero_inputs_are_the_entries_some_state_sets(num_types):
     after = jax.vmap(scavenger.step, in_axes=(None, 0, 0, None))(keys[1], states, actions, params)
     obs = np.concatenate([obs0, after[0]])
     ever = np.flatnonzero(obs.reshape(len(obs), -1).any(axis=0))
-    rows = scavenger.nonzero_inputs(params.num_channels)
+    rows = nonzero_inputs(params.num_channels)
     np.testing.assert_array_equal(ever, rows)
     assert len(rows) == 1 + 120 * (params.num_channels - 1)
     agent_at_origin = params.num_types  # flat index of [0, 0, agent channel]
@@ -661,7 +663,7 @@ def check_trajectory(state0, obs0, trajectory, actions, params):
         assert dones[i] == (i + 1 >= params.episode_length)
         np.testing.assert_array_equal(obs[i], reference_obs(grid, agent))
         left_out = np.ones(obs[i].size, bool)
-        left_out[scavenger.nonzero_inputs(obs[i].shape[-1])] = False
+        left_out[nonzero_inputs(obs[i].shape[-1])] = False
         assert (obs[i].ravel()[left_out] == 0).all(), "an input the networks leave out is set"
         prev = jax.tree.map(lambda x, i=i: x[i], states)
 

@@ -246,23 +246,15 @@ def observe(state: State, params: EnvParams) -> jax.Array:
     return obs + agent_plane
 
 
-def nonzero_inputs(num_channels: int) -> np.ndarray:
-    """Flat indices into the observation [11 * 11 * C] of the entries that are not 0 in every state.
+def nonzero_part(obs: jax.Array) -> jax.Array:
+    """obs [..., 11, 11, C] -> [..., 1 + 120 * (C - 1)]: the entries that are not 0 in every
+    state, in the flattened image's order (361 of 484 for C = 4), cut out with slices.
 
     The agent is always drawn at [0, 0], and no object or wall is ever there (a pickup removes
     the object, and a respawn never lands on the agent). So the agent channel is 1 at [0, 0]
-    and 0 elsewhere, and the other channels are 0 at [0, 0]: of the 121 * C entries, these
-    1 + 120 * (C - 1) (361 for C = 4) are the only ones that are ever nonzero. Sorted.
+    and 0 elsewhere, and the other channels are 0 at [0, 0]; what is left is the agent's 1
+    at [0, 0] and every other channel at the 120 other cells.
     """
-    flat = np.arange(ARENA * ARENA * num_channels).reshape(ARENA * ARENA, num_channels)
-    agent = num_channels - 2
-    varying = np.delete(flat[1:], agent, axis=1).ravel()
-    return np.sort(np.concatenate([[flat[0, agent]], varying])).astype(np.int32)
-
-
-def nonzero_part(obs: jax.Array) -> jax.Array:
-    """obs [..., 11, 11, C] -> [..., 1 + 120 * (C - 1)]: the entries at `nonzero_inputs(C)` of
-    the flattened image, in that order, cut out with slices (cheaper than a gather)."""
     num_channels = obs.shape[-1]
     agent = num_channels - 2
     cells = obs.reshape(*obs.shape[:-3], ARENA * ARENA, num_channels)
