@@ -1,7 +1,8 @@
-"""How programs are compiled: two changes that cut XLA's compile time on the CPU and leave
-every number as it is. Most small runs (the quick reproduction, the tests) spend more time
-compiling than computing.
+"""How programs are compiled: changes that cut XLA's compile time on the CPU (or hide it)
+and leave every number as it is. Most small runs (the quick reproduction, the tests) spend
+more time compiling than computing.
 
+- `side_by_side` compiles a run's programs at once, one thread each, before they are needed.
 - `jit_once` compiles a program a run executes once (a final evaluation) without LLVM's
   optimisations.
 - `unroll_threefry` gives the CPU the unrolled threefry2x32 lowering that JAX uses on
@@ -10,7 +11,28 @@ compiling than computing.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent import futures
+
 import jax
+
+
+def side_by_side(programs: list[tuple[Callable, tuple]]) -> None:
+    """Compiles jitted functions for their arguments (arrays, or `jax.ShapeDtypeStruct`s
+    with the arrays' shardings), one thread each; a later call with arguments of those
+    shapes and shardings runs the compiled program without compiling again.
+
+    XLA compiles a program on one core and releases Python's lock while it does, and a run
+    otherwise compiles its programs one after the other as it first calls them, so where a
+    core is free the compilations overlap. Single-process only: a mesh over processes
+    compiles collectively, in step, and there this does nothing.
+    """
+    if jax.process_count() > 1 or not programs:
+        return
+    with futures.ThreadPoolExecutor(len(programs)) as pool:
+        done = [pool.submit(lambda f, a: f.lower(*a).compile(), f, a) for f, a in programs]
+        for d in done:
+            d.result()
 
 
 def jit_once(fn, **kwargs):

@@ -9,7 +9,7 @@ import os
 import jax
 import numpy as np
 
-from sfagents import library, metrics, plots
+from sfagents import compilation, library, metrics, plots
 
 ANGLES_DEG = tuple(range(-90, 181, 15))  # 19 tasks
 W3 = (1.0, -1.0)
@@ -46,10 +46,15 @@ def evaluate_sets(
     """
     tasks = np.concatenate([np.asarray([W3], np.float32), fig6_tasks()])
     results = {"angles_deg": list(ANGLES_DEG), "num_episodes": num_episodes, "sets": {}}
-    for i, (name, path) in enumerate(libraries.items()):
-        lib = load_set(path)
-        key = jax.random.fold_in(jax.random.key(seed), i)
-        returns = library.evaluate(lib, tasks, key, num_episodes)  # [S, K, N]
+    sets = {name: load_set(path) for name, path in libraries.items()}
+    programs = [
+        library.evaluation(lib, tasks, jax.random.fold_in(jax.random.key(seed), i), num_episodes)
+        for i, lib in enumerate(sets.values())
+    ]
+    compilation.side_by_side(programs)  # one program per set (its members' shapes)
+    for (name, lib), (run, args) in zip(sets.items(), programs, strict=True):
+        path = libraries[name]
+        returns = np.asarray(run(*args))  # [S, K, N]
         per_seed = returns.mean(axis=-1)  # [S, K]
         entries = [metrics.mean_sem(per_seed[:, k]) for k in range(tasks.shape[0])]
         results["sets"][name] = {

@@ -20,6 +20,7 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -142,6 +143,20 @@ def evaluate(
     Returns:
       returns: float [S, K, num_episodes].
     """
+    run, args = evaluation(library, tasks, key, num_episodes, env, env_reward)
+    return np.asarray(run(*args))
+
+
+def evaluation(
+    library: Library,
+    tasks,
+    key: jax.Array,
+    num_episodes: int,
+    env: EnvParams | None = None,
+    env_reward: bool = False,
+) -> tuple[Callable, tuple]:
+    """`evaluate`'s program and its arguments, uncalled: `run(*args)` is its returns (so
+    several can compile side by side first, `compilation.side_by_side`)."""
     tasks = check_tasks(library, tasks)
     env = env or EnvParams(**{**_env_dict(library.env), "episode_length": 50})
     members = [(m.params, _net(m)) for m in library.members]
@@ -161,7 +176,7 @@ def evaluate(
     params = [p for p, _ in members]
     # Seeds one after another (their parameters differ; a vmap would batch the matmuls).
     run = jax.jit(lambda params, keys: jax.lax.map(lambda a: one_seed(*a), (params, keys)))
-    return np.asarray(run(params, keys))
+    return run, (params, keys)
 
 
 def select(library: Library, indices) -> Library:

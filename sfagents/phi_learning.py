@@ -20,8 +20,8 @@ import os
 import jax
 import numpy as np
 
+from sfagents import compilation, feature_learning, metrics, parallel, train
 from sfagents import config as config_lib
-from sfagents import feature_learning, metrics, parallel, train
 from sfagents.envs.scavenger import EnvParams
 
 
@@ -67,21 +67,28 @@ def train_features(c, workdir: str) -> dict:
     )
     # Seeds sharded over the devices like a training run's (the regression is compute-bound).
     mesh = parallel.seed_mesh(c.num_seeds, c.num_devices)
-    seeds = parallel.put(
-        np.arange(c.seed, c.seed + c.num_seeds, dtype=np.uint32), parallel.per_seed(mesh)
+    per_seed = parallel.per_seed(mesh)
+    seeds = parallel.put(np.arange(c.seed, c.seed + c.num_seeds, dtype=np.uint32), per_seed)
+    regress = jax.jit(
+        jax.vmap(lambda seed: feature_learning.train(jax.random.key(seed), s)),
+        out_shardings=per_seed,
     )
-    params, head, losses = jax.jit(
-        jax.vmap(lambda seed: feature_learning.train(jax.random.key(seed), s))
-    )(seeds)
     net = feature_learning.model(s.dim, s.hidden)
     env = EnvParams(episode_length=s.episode_length)
-    errors = jax.jit(
+    heldout = jax.jit(
         jax.vmap(
             lambda p, seed: feature_learning.heldout_regression_error(
                 net, p, jax.random.fold_in(jax.random.key(seed), 1), (1.0, -1.0), env
             )
         )
-    )(params, seeds)
+    )
+    params_shape = jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=per_seed),
+        jax.eval_shape(regress, seeds)[0],
+    )
+    compilation.side_by_side([(regress, (seeds,)), (heldout, (params_shape, seeds))])
+    params, head, losses = regress(seeds)
+    errors = heldout(params, seeds)
     final_loss = np.asarray(losses)[:, -1]
     info = {
         "final_train_loss": metrics.mean_sem(final_loss),

@@ -194,6 +194,14 @@ class Trainer:
         self._chunk = jax.jit(self._chunk_fn, donate_argnums=0)
         per_seed = parallel.per_seed(self.mesh)
         self._hypers = {k: parallel.put(v, per_seed) for k, v in self.slots.hypers.items()}
+        # A prefix of the state's tree: every leaf of `seeds` is split over the seeds axis.
+        self._state_shardings = TrainState(
+            seeds=per_seed,
+            env_steps=parallel.replicated(self.mesh),
+            num_evals=parallel.replicated(self.mesh),
+        )
+        self._init = jax.jit(self._init_fn, out_shardings=self._state_shardings)
+        self._final = compilation.jit_once(jax.vmap(self._final_one))
 
     # -- state -----------------------------------------------------------------------------
     def _init_seed(self, seed: jax.Array, index: jax.Array) -> SeedState:
@@ -238,16 +246,37 @@ class Trainer:
     def init(self) -> TrainState:
         """The initial state, placed on the mesh (seeds sharded, clock replicated); computed
         where it lives, so it also builds a state that spans processes."""
+        return self._init(*self._init_args())
+
+    def _init_args(self) -> tuple[jax.Array, jax.Array]:
         per_seed = parallel.per_seed(self.mesh)
-        seeds = parallel.put(self.slots.seed, per_seed)
-        index = parallel.put(self.slots.index, per_seed)
-        # A prefix of the state's tree: every leaf of `seeds` is split over the seeds axis.
-        shardings = TrainState(
-            seeds=per_seed,
-            env_steps=parallel.replicated(self.mesh),
-            num_evals=parallel.replicated(self.mesh),
+        return parallel.put(self.slots.seed, per_seed), parallel.put(self.slots.index, per_seed)
+
+    def precompile(self) -> None:
+        """Compiles the run's three programs (init, chunk, final evaluation) side by side,
+        one thread each, before the first is needed; later calls find them compiled.
+
+        Otherwise a run compiles them one after the other as it first calls them, each on
+        one core (`compilation.side_by_side`). The programs are the same, so are the numbers.
+        """
+        args = self._init_args()
+        state = jax.eval_shape(self._init, *args)
+        shardings = jax.tree.map(
+            lambda sharding, subtree: jax.tree.map(lambda _: sharding, subtree),
+            self._state_shardings,
+            TrainState(*state),
         )
-        return jax.jit(self._init_fn, out_shardings=shardings)(seeds, index)
+        state = jax.tree.map(
+            lambda x, sharding: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding),
+            state,
+            shardings,
+        )
+        programs = [
+            (self._chunk, (state, self._hypers)),
+            (self._init, args),
+            (self._final, (state.seeds.learner.params, *self._final_args())),
+        ]
+        compilation.side_by_side(programs)
 
     # -- the chunk -------------------------------------------------------------------------
     def _seed_chunk(self, seed: SeedState, env_steps: jax.Array, hypers: dict):
@@ -304,17 +333,18 @@ class Trainer:
         Keyed by the slot's run seed and index alone, so a resumed run scores exactly the
         same, and so does a slot of a sweep group.
         """
-        s = self.settings
-        per_seed = parallel.per_seed(self.mesh)
-        base = parallel.put(self.slots.final_seed, per_seed)
-        index = parallel.put(self.slots.index, per_seed)
-
-        def one(params, base, i):
-            key = jax.random.fold_in(jax.random.key(base), i)
-            return self._evaluate(params, key, s.final_eval_episodes)
-
-        returns = compilation.jit_once(jax.vmap(one))(state.seeds.learner.params, base, index)
+        returns = self._final(state.seeds.learner.params, *self._final_args())
         return parallel.to_host(returns)
+
+    def _final_args(self) -> tuple[jax.Array, jax.Array]:
+        per_seed = parallel.per_seed(self.mesh)
+        return parallel.put(self.slots.final_seed, per_seed), parallel.put(
+            self.slots.index, per_seed
+        )
+
+    def _final_one(self, params, base: jax.Array, i: jax.Array) -> jax.Array:
+        key = jax.random.fold_in(jax.random.key(base), i)
+        return self._evaluate(params, key, self.settings.final_eval_episodes)
 
     def _chunk_fn(self, state: TrainState, hypers: dict):
         self.num_traces += 1  # runs at trace time only: counts compilations
@@ -386,6 +416,7 @@ def run_outputs(
     start = time.time()
     writer = jax.process_index() == 0
     ckpt = checkpointing.Checkpointer(checkpoint_dir, keep=s.checkpoint_keep)
+    trainer.precompile()
     state = trainer.init()
     restored = ckpt.restore_latest(state)
     if restored is not None:

@@ -157,10 +157,50 @@ def test_scanned_rollout_equals_python_loop(num_envs, num_steps, start):
 def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
     """`compilation.jit_once` (LLVM at -O0) scores a trained state exactly as the default
     optimised build does."""
-    trainer = train.Trainer(settings(**{"train.final_eval_episodes": 8}))
+    s = settings(**{"train.final_eval_episodes": 8})
+    trainer = train.Trainer(s)
     state, _ = run_chunks(trainer, trainer.init(), 2)
     unoptimised = trainer.final_evaluation(state)
     monkeypatch.setattr(compilation, "jit_once", jax.jit)
-    optimised = trainer.final_evaluation(state)
+    optimised = train.Trainer(s).final_evaluation(state)  # its programs are built with it
     np.testing.assert_array_equal(unoptimised, optimised)
     assert np.unique(optimised).size > 1  # episodes that differ: a real evaluation
+
+
+class Compiles:
+    """Counts XLA compilations (not cache loads) while active."""
+
+    EVENT = "/jax/core/compile/backend_compile_duration"
+
+    def __enter__(self):
+        self.count = 0
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+        return self
+
+    def _listen(self, event, duration, **kwargs):
+        self.count += event == self.EVENT
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._listen)
+
+
+@pytest.mark.parametrize("devices", [1, 2])
+def test_precompiled_run_compiles_nothing_more_and_gives_the_same_numbers(devices):
+    """`Trainer.precompile` compiles init, chunk and final evaluation side by side; the run
+    then calls exactly those programs: no compilation, and the numbers of a run without."""
+    s = settings(**{"train.final_eval_episodes": 4})
+    mesh = parallel.seed_mesh(2, devices)
+    with Compiles() as before:
+        train.Trainer(s, mesh=mesh).precompile()
+    assert before.count >= 3
+    fresh, precompiled = train.Trainer(s, mesh=mesh), train.Trainer(s, mesh=mesh)
+    precompiled.precompile()
+    with Compiles() as after:
+        state, rows = run_chunks(precompiled, precompiled.init(), 2)
+        final = precompiled.final_evaluation(state)
+    assert after.count == 0
+    state_ref, rows_ref = run_chunks(fresh, fresh.init(), 2)
+    np.testing.assert_array_equal(final, fresh.final_evaluation(state_ref))
+    for a, b in zip(rows, rows_ref, strict=True):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
