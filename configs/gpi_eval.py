@@ -14,11 +14,11 @@ sets=trained (the default) takes each set from its own run, `<root>/sf_<set>`,
 whose one network learned all the set's policies together. sets=grown builds
 each set by adding single-policy libraries, `<root>/sf_<i>` for each policy i
 in the set's order (SPEC section 4.5: a library grown with newly learned
-policies). sets=grown12 is grown too, but takes policies 1 and 2 from the
-Pi12 run, `<root>/sf_12/library[0]` and `[1]` (a library cut to some of its
-policies, `library.select`), so Pi12 is the set trained together, as in
-Fig. 5A; `launch.reproduce` uses it for Fig. 6, so sf_12 and three
-single-policy runs (sf_3, sf_4, sf_5) serve all eight sets.
+policies). sets=cut is grown too, from the three disjoint sets of Fig. 6A as
+each was trained (`<root>/sf_12`, `sf_34`, `sf_5`): policy i is cut from the
+one that holds it (`<root>/sf_34/library[1]` is pi_4; `library.select`), so
+Fig. 6A's sets are the sets trained together and Fig. 6B's are sums of their
+policies. `launch.reproduce` uses it: three runs serve all eight sets.
 
   python -m launch.main --config=configs/gpi_eval.py:figure=6b,root=runs,sets=grown \\
       --workdir=runs/fig6b_grown
@@ -34,7 +34,8 @@ FIGURES = {
     "6b": ("4", "42", "425", "4251", "42513"),
 }
 
-SETS = ("trained", "grown", "grown12")
+SETS = ("trained", "grown", "cut")
+TRAINED = ("12", "34", "5")  # sets=cut: the runs policies are cut from (Fig. 6A's sets)
 
 
 def set_spec(root: str, policies: str, sets: str) -> str:
@@ -44,8 +45,9 @@ def set_spec(root: str, policies: str, sets: str) -> str:
         return f"{root}/sf_{policies}/library"
 
     def source(p: str) -> tuple[str, int | None]:  # (library, policy index in it or None)
-        if sets == "grown12" and p in "12":
-            return f"{root}/sf_12/library", int(p) - 1
+        if sets == "cut":
+            trained = next(t for t in TRAINED if p in t)
+            return f"{root}/sf_{trained}/library", trained.index(p) if len(trained) > 1 else None
         return f"{root}/sf_{p}/library", None
 
     parts = []

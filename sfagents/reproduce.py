@@ -16,13 +16,13 @@ Which runs serve which figure (DIR/runs/<name>):
       evaluated after every training episode).
   5B: the first 30 episodes of regress_w (true phi), and phi_2, phi_3, phi_4
       (learned phi_tilde of dimension 2, 3, 4).
-  6A, 6B: sf_12 and sf_3, sf_4, sf_5 (one policy each), and gpi_6a, gpi_6b,
-      which evaluate the sets grown from them by adding libraries (SPEC section
-      4.5; `gpi_eval ... sets=grown12`): Pi12 is sf_12, the set trained together
-      (as in Fig. 5A), Pi34 is sf_3 + sf_4, and pi_1, pi_2 of the growing sets are
-      sf_12's own policies (`library.select`): Pi42513 is sf_4 + sf_12[pi_2] + sf_5
-      + sf_12[pi_1] + sf_3. Four runs serve all eight sets; every set has at least
-      the SPEC's 20,000 episodes and every policy its 10,000.
+  6A, 6B: sf_12, sf_34 and sf_5, the disjoint sets of Fig. 6A each trained together
+      (20,000 episodes each: 10,000 per policy in sf_12 and sf_34), and gpi_6a,
+      gpi_6b, which evaluate them and the sets grown from their policies by adding
+      libraries (SPEC section 4.5; `gpi_eval ... sets=cut`, policies cut out with
+      `library.select`): Pi42513 is sf_34[pi_4] + sf_12[pi_2] + sf_5 + sf_12[pi_1]
+      + sf_34[pi_3]. Three runs serve all eight sets; each ran SPEC's 20,000
+      episodes, and every policy had at least its 10,000.
   7:  dqn_more_abundant, omega (over sf_12; it also writes the fixed-w lines).
 
 Scales: `full` is SPEC section 2's budgets with 10 seeds, with three choices
@@ -49,7 +49,7 @@ import numpy as np
 from sfagents import atomic, figures, metrics
 
 FIGURES = ("5a", "5b", "6a", "6b", "7")
-FIG6_SINGLE = (3, 4, 5)  # Fig. 6's single-policy runs; pi_1 and pi_2 come from sf_12
+FIG6_TRAINED = ("34", "5")  # Fig. 6's SF runs besides sf_12 (gpi_eval's `TRAINED` sets)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -225,15 +225,15 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
         ),
         *[Job(f"phi_{c}", f"phi_learning.py:dim={c}", tuple(phi), (), ("5b",)) for c in (2, 3, 4)],
         *[
-            Job(f"sf_{i}", f"sf_library.py:policies={i}", tuple(sf(1)), (), ("6a", "6b"))
-            for i in FIG6_SINGLE
+            Job(f"sf_{n}", f"sf_library.py:policies={n}", tuple(sf(len(n))), (), ("6a", "6b"))
+            for n in FIG6_TRAINED
         ],
         *[
             Job(
                 f"gpi_{f}",
-                f"gpi_eval.py:figure={f},root={runs},sets=grown12",
+                f"gpi_eval.py:figure={f},root={runs},sets=cut",
                 (f"gpi_eval.num_episodes={b.gpi_episodes}",),
-                ("sf_12", *(f"sf_{i}" for i in FIG6_SINGLE)),
+                ("sf_12", *(f"sf_{n}" for n in FIG6_TRAINED)),
                 (f,),
                 eval_flags,
             )
@@ -639,9 +639,9 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
             f"## Fig. {fig.upper()}: GPE + GPI on 19 tasks, {title}",
             "",
             "Zero-shot GPE + GPI of each set on the tasks at angles -90 to 180 degrees "
-            "(SPEC 4.3). Pi12 is the set trained together (`sf_12`); the others are grown by "
-            "adding, in the order named, the libraries of single-policy runs (`sf_3`, `sf_4`, "
-            "`sf_5`) and the policies pi_1, pi_2 of `sf_12`. Mean return per task:",
+            "(SPEC 4.3). Pi12, Pi34 and Pi5 are the sets as they were trained together "
+            "(`sf_12`, `sf_34`, `sf_5`); the others are grown by adding their policies in the "
+            "order named. Mean return per task:",
             "",
             "| set | w3 | " + " | ".join(f"{a}°" for a in angles) + " |",
             "|---|---|" + "---|" * len(angles),

@@ -37,7 +37,7 @@ def test_plan_for_one_figure_brings_its_dependencies_only():
     names = [j.name for j in reproduce.plan("quick", ("7",))]
     assert names == ["sf_12", "dqn_more_abundant", "omega"]
     names = {j.name for j in reproduce.plan("quick", ("6b",))}
-    assert names == {"sf_12", "sf_3", "sf_4", "sf_5", "gpi_6b"}
+    assert names == {"sf_12", "sf_34", "sf_5", "gpi_6b"}
 
 
 def test_full_scale_keeps_the_spec_budgets():

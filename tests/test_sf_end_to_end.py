@@ -61,13 +61,14 @@ def test_gpi_eval_set_specs_name_each_sets_libraries_in_order():
     )
     assert libraries("6a", "trained")["Pi34"] == "R/sf_34/library"
     assert libraries("6b", "grown")["Pi42"] == "R/sf_4/library+R/sf_2/library"
-    grown12 = libraries("6b", "grown12")
-    assert grown12["Pi4251"] == (
-        "R/sf_4/library+R/sf_12/library[1]+R/sf_5/library+R/sf_12/library[0]"
+    cut = libraries("6b", "cut")
+    assert cut["Pi4"] == "R/sf_34/library[1]"
+    assert cut["Pi42513"] == (
+        "R/sf_34/library[1]+R/sf_12/library[1]+R/sf_5/library+R/sf_12/library[0]+R/sf_34/library[0]"
     )
-    assert libraries("6a", "grown12") == {
+    assert libraries("6a", "cut") == {
         "Pi12": "R/sf_12/library[0,1]",
-        "Pi34": "R/sf_3/library+R/sf_4/library",
+        "Pi34": "R/sf_34/library[0,1]",
         "Pi5": "R/sf_5/library",
     }
     with pytest.raises(ValueError, match="sets='mixed' is invalid: allowed"):
