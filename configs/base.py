@@ -78,6 +78,9 @@ def get_config() -> ml_collections.ConfigDict:
     c.train.eval_episodes = 10  # greedy evaluation episodes per point and seed
     c.train.eval_episode_length = 50  # steps of an evaluation episode (SPEC section 3)
     c.train.final_eval_episodes = 1000  # greedy episodes per seed scored once at the end
+    # True: the final evaluation compiles without LLVM's optimisations, about 1 s sooner and
+    # 3x slower to run (the same returns); for short runs, whose time is mostly compilation.
+    c.train.final_eval_unoptimised = False
 
     c.checkpoint = ml_collections.ConfigDict()
     c.checkpoint.every_evals = 10  # evaluation points between checkpoints
@@ -103,7 +106,8 @@ def make(arg: str | None, name: str, allowed: tuple[str, ...] = ()):
     """The base config, the parsed argument's `quick` flag and its key=value pairs.
 
     Quick runs (`:quick`) train 2 seeds for 400 episodes with 4 evaluation
-    points, each a checkpoint: enough to see the machinery, in seconds.
+    points, each a checkpoint, and compile their final evaluation unoptimised: enough to
+    see the machinery, in seconds.
     """
     quick, pairs = parse_arg(arg)
     unknown = sorted(set(pairs) - set(allowed))
@@ -115,4 +119,5 @@ def make(arg: str | None, name: str, allowed: tuple[str, ...] = ()):
         c.train.num_episodes = 400
         c.train.eval_every_episodes = 100
         c.checkpoint.every_evals = 1
+        c.train.final_eval_unoptimised = True
     return c, pairs

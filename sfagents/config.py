@@ -84,6 +84,7 @@ class Settings:
     eval_every_episodes: int
     eval_episodes: int
     final_eval_episodes: int
+    final_eval_unoptimised: bool
     checkpoint_every_evals: int
     checkpoint_keep: int
 
@@ -225,6 +226,7 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         eval_every_episodes=every,
         eval_episodes=_int(c, "train.eval_episodes", 1),
         final_eval_episodes=_int(c, "train.final_eval_episodes", 1),
+        final_eval_unoptimised=bool(c.train.final_eval_unoptimised),
         checkpoint_every_evals=_int(c, "checkpoint.every_evals", 1),
         checkpoint_keep=_int(c, "checkpoint.keep", 1),
     )

@@ -201,7 +201,8 @@ class Trainer:
             num_evals=parallel.replicated(self.mesh),
         )
         self._init = jax.jit(self._init_fn, out_shardings=self._state_shardings)
-        self._final = compilation.jit_once(jax.vmap(self._final_one))
+        final_jit = compilation.jit_once if s.final_eval_unoptimised else jax.jit
+        self._final = final_jit(jax.vmap(self._final_one))
 
     # -- state -----------------------------------------------------------------------------
     def _init_seed(self, seed: jax.Array, index: jax.Array) -> SeedState:

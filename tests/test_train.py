@@ -1,6 +1,8 @@
 """The training framework against equivalences: sharded = unsharded, vmapped seeds = separate
 runs, resumed = uninterrupted, scan = Python loop; and guards (one trace, seeds differ)."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -155,14 +157,18 @@ def test_scanned_rollout_equals_python_loop(num_envs, num_steps, start):
 
 
 def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
-    """`compilation.jit_once` (LLVM at -O0) scores a trained state exactly as the default
-    optimised build does."""
-    s = settings(**{"train.final_eval_episodes": 8})
+    """`train.final_eval_unoptimised` (`compilation.jit_once`: LLVM at -O0) scores a trained
+    state exactly as the default optimised build does."""
+    s = settings(**{"train.final_eval_episodes": 8, "train.final_eval_unoptimised": True})
+    built = []
+    jit_once = compilation.jit_once
+    monkeypatch.setattr(compilation, "jit_once", lambda f: built.append(f) or jit_once(f))
     trainer = train.Trainer(s)
     state, _ = run_chunks(trainer, trainer.init(), 2)
     unoptimised = trainer.final_evaluation(state)
-    monkeypatch.setattr(compilation, "jit_once", jax.jit)
-    optimised = train.Trainer(s).final_evaluation(state)  # its programs are built with it
+    optimised = train.Trainer(dataclasses.replace(s, final_eval_unoptimised=False))
+    assert len(built) == 1  # the first trainer's final evaluation only
+    optimised = optimised.final_evaluation(state)
     np.testing.assert_array_equal(unoptimised, optimised)
     assert np.unique(optimised).size > 1  # episodes that differ: a real evaluation
 
