@@ -24,8 +24,6 @@ policies. `launch.reproduce` uses it: three runs serve all eight sets.
       --workdir=runs/fig6b_grown
 """
 
-import itertools
-
 from configs import base
 
 FIGURES = {
@@ -39,8 +37,13 @@ TRAINED = ("12", "34", "5")  # sets=cut: the runs policies are cut from (Fig. 6A
 
 
 def set_spec(root: str, policies: str, sets: str) -> str:
-    """`gpi_eval.load_set`'s spec of the set of `policies` (digits, in order) under `sets`;
-    consecutive policies picked from one library are one part (its network runs once)."""
+    """`gpi_eval.load_set`'s spec of the set of `policies` (digits, in order) under `sets`.
+
+    The policies picked from one library are one part, at its first policy's place, so its
+    network runs once a step: Pi4251 cut from the trained sets is sf_34[1] + sf_12[1,0] +
+    sf_5. GPI's action does not depend on the order of the policies (the max over them
+    comes first, SPEC section 2).
+    """
     if sets == "trained":
         return f"{root}/sf_{policies}/library"
 
@@ -50,10 +53,13 @@ def set_spec(root: str, policies: str, sets: str) -> str:
             return f"{root}/sf_{trained}/library", trained.index(p) if len(trained) > 1 else None
         return f"{root}/sf_{p}/library", None
 
-    parts = []
-    for path, group in itertools.groupby(map(source, policies), key=lambda s: s[0]):
-        picks = [i for _, i in group]
-        parts.append(path if picks == [None] else f"{path}[{','.join(map(str, picks))}]")
+    parts: dict[str, list[int | None]] = {}  # library -> its picks, libraries in first use
+    for path, pick in map(source, policies):
+        parts.setdefault(path, []).append(pick)
+    parts = [
+        path if picks == [None] else f"{path}[{','.join(map(str, picks))}]"
+        for path, picks in parts.items()
+    ]
     return "+".join(parts)
 
 

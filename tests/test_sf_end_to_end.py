@@ -63,9 +63,9 @@ def test_gpi_eval_set_specs_name_each_sets_libraries_in_order():
     assert libraries("6b", "grown")["Pi42"] == "R/sf_4/library+R/sf_2/library"
     cut = libraries("6b", "cut")
     assert cut["Pi4"] == "R/sf_34/library[1]"
-    assert cut["Pi42513"] == (
-        "R/sf_34/library[1]+R/sf_12/library[1]+R/sf_5/library+R/sf_12/library[0]+R/sf_34/library[0]"
-    )
+    assert cut["Pi425"] == "R/sf_34/library[1]+R/sf_12/library[1]+R/sf_5/library"
+    # a library's policies are one part, where its first one is: its network runs once
+    assert cut["Pi42513"] == "R/sf_34/library[1,0]+R/sf_12/library[1,0]+R/sf_5/library"
     assert libraries("6a", "cut") == {
         "Pi12": "R/sf_12/library[0,1]",
         "Pi34": "R/sf_34/library[0,1]",
