@@ -28,7 +28,8 @@ Which runs serve which figure (DIR/runs/<name>):
 Scales: `full` is SPEC section 2's budgets with 10 seeds, with three choices
 written in `SCALES`: Fig. 6 evaluates 100 episodes per task and seed (1,000
 per task over the 10 seeds, SPEC section 4.3), Fig. 5A's regressed w trains for
-400 episodes (2 x 10^4 transitions; the paper's claim is about the first 800)
+100 episodes (5,000 transitions; the paper's claim is about the first 800, and
+in 400 episodes the curve measured flat from about the 150th transition on)
 and Fig. 5B's curves stop at the 30 episodes the figure shows. `quick` cuts
 budgets and seeds to what still shows each figure's result in minutes; `tiny`
 is for tests (seconds a run, numbers meaningless).
@@ -88,6 +89,9 @@ class Budget:
     # the 20 tasks, 4 seeds x 250 episodes, about the full scale's work: 8.0-8.3 s optimised,
     # 8.4-10.0 s without).
     eval_xla_flags: str = ""
+    # The final evaluations compiled unoptimised (`train.final_eval_unoptimised`): about 1 s
+    # less compilation a run and 3x the run time, which pays where runs are short.
+    final_eval_unoptimised: bool = True
 
 
 SCALES = {
@@ -96,7 +100,7 @@ SCALES = {
         dqn_episodes=None,
         sf_episodes=None,
         fig7_episodes=None,
-        regress_episodes=400,
+        regress_episodes=100,
         regress_eval_episodes=100,
         fig5b_episodes=30,
         phi_iterations=None,
@@ -105,6 +109,7 @@ SCALES = {
         final_eval_episodes=1000,
         side_by_side=False,
         xla_flags="",
+        final_eval_unoptimised=False,
     ),
     "quick": Budget(
         seeds=4,
@@ -158,9 +163,16 @@ class Job:
         ]
 
 
+def _final_eval(b: Budget) -> list[str]:
+    return [
+        f"train.final_eval_episodes={b.final_eval_episodes}",
+        f"train.final_eval_unoptimised={b.final_eval_unoptimised}",
+    ]
+
+
 def _training(b: Budget, episodes: int | None, default_episodes: int) -> list[str]:
     """Seeds, budget and evaluation points of a training run at budget `b`."""
-    out = [f"num_seeds={b.seeds}", f"train.final_eval_episodes={b.final_eval_episodes}"]
+    out = [f"num_seeds={b.seeds}", *_final_eval(b)]
     total = episodes or default_episodes
     if episodes is not None:
         out.append(f"train.num_episodes={episodes}")
@@ -187,13 +199,10 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
         )
     b = SCALES[scale]
     lib12 = os.path.join(runs, "sf_12", "library")
-    regress = [
-        f"num_seeds={b.seeds}",
-        f"train.final_eval_episodes={b.final_eval_episodes}",
-    ]
+    regress = [f"num_seeds={b.seeds}", *_final_eval(b)]
     phi = [
         f"num_seeds={b.seeds}",
-        f"train.final_eval_episodes={b.final_eval_episodes}",
+        *_final_eval(b),
         f"phi_learning.regress_episodes={b.fig5b_episodes}",
         f"phi_learning.regress_eval_episodes={b.regress_eval_episodes}",
     ]
