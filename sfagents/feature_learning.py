@@ -52,9 +52,12 @@ def model(dim: int, hidden=(64, 128), num_actions: int = scavenger.NUM_ACTIONS) 
     return networks.MLP(hidden=tuple(hidden), num_outputs=num_actions * dim)
 
 
-def phi_tilde(net: networks.MLP, params, obs: jax.Array, action: jax.Array) -> jax.Array:
-    """sigmoid(MLP(s)[a]): obs [B, 11, 11, C], action int [B] -> features [B, c] in (0, 1)."""
-    logits = net.apply(params, obs).reshape(*obs.shape[:-3], scavenger.NUM_ACTIONS, -1)
+def phi_tilde(
+    net: networks.MLP, params, obs: jax.Array, action: jax.Array, cut: bool = False
+) -> jax.Array:
+    """sigmoid(MLP(s)[a]): obs [B, 11, 11, C] (or, with `cut`, its inputs the network reads,
+    `scavenger.nonzero_part(obs)` [B, n]), action int [B] -> features [B, c] in (0, 1)."""
+    logits = net.apply(params, obs, cut).reshape(*action.shape, scavenger.NUM_ACTIONS, -1)
     chosen = jnp.take_along_axis(logits, action[..., None, None], axis=-2)[..., 0, :]
     return jax.nn.sigmoid(chosen)
 
@@ -79,16 +82,18 @@ def init_learner(net, key, obs_shape, dim: int, num_tasks: int, learning_rate: f
     return Learner(params, head, optax.adam(learning_rate).init((params, head)))
 
 
-def regression_loss(net, params, head, obs, action, targets) -> jax.Array:
+def regression_loss(net, params, head, obs, action, targets, cut: bool = False) -> jax.Array:
     """Mean over batch and tasks of (phi_tilde(s, a) . W[:, j] - r_j)^2; targets [B, k]."""
-    return jnp.mean((phi_tilde(net, params, obs, action) @ head - targets) ** 2)
+    return jnp.mean((phi_tilde(net, params, obs, action, cut) @ head - targets) ** 2)
 
 
-def multitask_step(net, learner: Learner, obs, action, targets, learning_rate: float) -> tuple:
+def multitask_step(
+    net, learner: Learner, obs, action, targets, learning_rate: float, cut: bool = False
+) -> tuple:
     """One Adam step on (params, W), then W's columns back to unit norm. Returns (learner, loss)."""
     opt = optax.adam(learning_rate)
     loss, grads = jax.value_and_grad(
-        lambda pw: regression_loss(net, pw[0], pw[1], obs, action, targets)
+        lambda pw: regression_loss(net, pw[0], pw[1], obs, action, targets, cut)
     )((learner.params, learner.head))
     updates, opt_state = opt.update(grads, learner.opt_state, (learner.params, learner.head))
     params, head = optax.apply_updates((learner.params, learner.head), updates)
@@ -96,7 +101,8 @@ def multitask_step(net, learner: Learner, obs, action, targets, learning_rate: f
 
 
 class Buffer(NamedTuple):
-    """Kept transitions: obs uint8 [N, 11, 11, C], action int32 [N], phi float32 [N, D], size []."""
+    """Kept transitions: obs uint8 [N, n] (the inputs the network reads of each image,
+    `scavenger.nonzero_part`), action int32 [N], phi float32 [N, D], size []."""
 
     obs: jax.Array
     action: jax.Array
@@ -139,7 +145,7 @@ def add(buffer: Buffer, key: jax.Array, obs, action, phi) -> Buffer:
     slot = jnp.where(keep & (slot < capacity), slot, capacity)  # out of range: dropped
     write = lambda buf, x: buf.at[slot].set(x.astype(buf.dtype), mode="drop")  # noqa: E731
     return Buffer(
-        obs=write(buffer.obs, obs),
+        obs=write(buffer.obs, scavenger.nonzero_part(obs)),
         action=write(buffer.action, action),
         phi=write(buffer.phi, phi),
         size=jnp.minimum(buffer.size + jnp.sum(keep), capacity),
@@ -159,8 +165,9 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
     capacity = s.fill_iterations * per_iteration
     key_init, key_loop = jax.random.split(key)
     learner = init_learner(net, key_init, env.obs_shape, s.dim, len(tasks), s.learning_rate)
+    inputs = jax.eval_shape(scavenger.nonzero_part, jax.ShapeDtypeStruct(env.obs_shape, jnp.uint8))
     buffer = Buffer(
-        obs=jnp.zeros((capacity, *env.obs_shape), jnp.uint8),
+        obs=jnp.zeros((capacity, *inputs.shape), jnp.uint8),
         action=jnp.zeros((capacity,), jnp.int32),
         phi=jnp.zeros((capacity, env.num_types), jnp.float32),
         size=jnp.zeros((), jnp.int32),
@@ -181,7 +188,9 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
             idx = jax.random.randint(key, (s.batch_size,), 0, jnp.maximum(buffer.size, 1))
             obs = buffer.obs[idx].astype(jnp.float32)
             targets = buffer.phi[idx] @ tasks.T
-            return multitask_step(net, learner, obs, buffer.action[idx], targets, s.learning_rate)
+            return multitask_step(
+                net, learner, obs, buffer.action[idx], targets, s.learning_rate, cut=True
+            )
 
         trained, losses = jax.lax.scan(
             train_step, learner, jax.random.split(key_train, s.steps_per_iteration)

@@ -55,14 +55,28 @@ class MLP(nn.Module):
     num_outputs: int = 4
 
     @nn.compact
-    def __call__(self, obs: jax.Array) -> jax.Array:
-        if obs.shape[-3:-1] != (scavenger.ARENA, scavenger.ARENA):
+    def __call__(self, obs: jax.Array, cut: bool = False) -> jax.Array:
+        """obs: an image [..., 11, 11, C], or with `cut` its kept inputs already cut out,
+        `scavenger.nonzero_part(image)` [..., 1 + 120 (C - 1)] (the same parameters)."""
+        if cut:
+            x, first = obs, _cut_rows
+        elif obs.shape[-3:-1] != (scavenger.ARENA, scavenger.ARENA):
             raise ValueError(f"MLP: observation shape {obs.shape} is not [..., 11, 11, C]")
-        x = scavenger.nonzero_part(obs)
+        else:
+            x, first = scavenger.nonzero_part(obs), nonzero_rows(obs.shape[-3:])
         for i, width in enumerate(self.hidden):
-            init = nonzero_rows(obs.shape[-3:]) if i == 0 else fan_in_truncated_normal
+            init = first if i == 0 else fan_in_truncated_normal
             x = nn.relu(nn.Dense(width, kernel_init=init)(x))
         return nn.Dense(self.num_outputs, kernel_init=fan_in_truncated_normal)(x)
+
+
+def _cut_rows(key: jax.Array, shape, dtype=jnp.float32) -> jax.Array:
+    """`nonzero_rows` for the image whose cut inputs number shape[0] = 1 + 120 (C - 1)."""
+    cells = scavenger.ARENA * scavenger.ARENA - 1
+    channels = (shape[0] - 1) // cells + 1
+    if 1 + cells * (channels - 1) != shape[0]:
+        raise ValueError(f"MLP: {shape[0]} cut inputs are not 1 + 120 (C - 1) for any C")
+    return nonzero_rows((scavenger.ARENA, scavenger.ARENA, channels))(key, shape, dtype)
 
 
 class SFNetwork(nn.Module):

@@ -176,9 +176,14 @@ def test_balanced_keep_edge_cases():
 # --------------------------------------------------------------------------
 
 
+def _inputs(obs):
+    """The entries of images [n, 11, 11, C] the buffer keeps (the network's inputs)."""
+    return obs.reshape(len(obs), -1)[:, nonzero_inputs(CHANNELS)]
+
+
 def _empty_buffer(capacity):
     return fl.Buffer(
-        obs=jnp.zeros((capacity, *OBS_SHAPE), jnp.uint8),
+        obs=jnp.zeros((capacity, len(nonzero_inputs(CHANNELS))), jnp.uint8),
         action=jnp.zeros((capacity,), jnp.int32),
         phi=jnp.zeros((capacity, 2), jnp.float32),
         size=jnp.zeros((), jnp.int32),
@@ -207,7 +212,7 @@ def test_add_writes_the_kept_transitions_contiguously_in_order():
         keep = np.asarray(fl.balanced_keep(key, jnp.asarray(picked)))
         assert keep.sum() == 2 * picked.sum()  # enough no-pickups at this rate
         buffer = add(buffer, key, obs, action, phi)
-        expected_obs.append(obs[keep])
+        expected_obs.append(_inputs(obs[keep]))
         expected_action.append(action[keep])
         expected_phi.append(phi[keep])
         n = sum(len(x) for x in expected_action)
@@ -236,7 +241,7 @@ def test_add_past_capacity_drops_the_extra_and_keeps_earlier_content():
     assert int(buffer.size) == 4
     buffer = add(buffer, jax.random.key(1), *second)
     assert int(buffer.size) == capacity  # 8 offered, capacity 6
-    expected_obs = np.concatenate([first[0], second[0][:2]])
+    expected_obs = _inputs(np.concatenate([first[0], second[0][:2]]))
     expected_action = np.concatenate([first[1], second[1][:2]])
     expected_phi = np.concatenate([first[2], second[2][:2]])
     np.testing.assert_array_equal(buffer.obs.astype(np.float32), expected_obs)

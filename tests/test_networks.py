@@ -79,3 +79,18 @@ def test_mlp_trains_like_the_reference_on_all_484_inputs():
 def test_mlp_refuses_an_image_that_is_not_11_by_11():
     with pytest.raises(ValueError, match=r"observation shape \(2, 10, 11, 4\) is not"):
         networks.MLP((64,), 4).init(jax.random.key(0), jnp.zeros((2, 10, 11, 4)))
+
+
+def test_mlp_on_cut_inputs_equals_the_mlp_on_the_image():
+    """The feature regression's buffer holds the cut inputs (`cut=True`): the same outputs
+    as the image's, and the same parameters made from either."""
+    net = networks.MLP((64, 128), 8)
+    image = jax.random.bernoulli(jax.random.key(1), 0.2, (6, 11, 11, 4)).astype(jnp.float32)
+    params = net.init(jax.random.key(0), image)
+    inputs = image.reshape(6, -1)[:, nonzero_inputs(4)]
+    np.testing.assert_array_equal(net.apply(params, inputs, True), net.apply(params, image))
+    made = net.init(jax.random.key(0), inputs, True)
+    for a, b in zip(jax.tree.leaves(made), jax.tree.leaves(params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="360 cut inputs are not"):
+        net.init(jax.random.key(0), inputs[:, 1:], True)
