@@ -637,6 +637,11 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
             "![Fig. 5B](fig5b.png)",
             "",
         ]
+    origin = {
+        "6a": "Each set is trained together in one run (`sf_12`, `sf_34`, `sf_5`).",
+        "6b": "Each set is grown by adding, in the order named, policies cut from the sets "
+        "trained together: pi_1, pi_2 from `sf_12`, pi_3, pi_4 from `sf_34`, pi_5 from `sf_5`.",
+    }
     for fig, title in (("6a", "disjoint sets"), ("6b", "growing sets")):
         key = f"fig{fig}"
         if key not in results:
@@ -648,9 +653,7 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
             f"## Fig. {fig.upper()}: GPE + GPI on 19 tasks, {title}",
             "",
             "Zero-shot GPE + GPI of each set on the tasks at angles -90 to 180 degrees "
-            "(SPEC 4.3). Pi12, Pi34 and Pi5 are the sets as they were trained together "
-            "(`sf_12`, `sf_34`, `sf_5`); the others are grown by adding their policies in the "
-            "order named. Mean return per task:",
+            f"(SPEC 4.3). {origin[fig]} Mean return per task:",
             "",
             "| set | w3 | " + " | ".join(f"{a}°" for a in angles) + " |",
             "|---|---|" + "---|" * len(angles),
