@@ -82,10 +82,7 @@ def train_features(c, workdir: str) -> dict:
             )
         )
     )
-    params_shape = jax.tree.map(
-        lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=per_seed),
-        jax.eval_shape(regress, seeds)[0],
-    )
+    params_shape = jax.eval_shape(regress, seeds)[0]  # with its out_shardings
     compilation.side_by_side([(regress, (seeds,)), (heldout, (params_shape, seeds))])
     params, head, losses = regress(seeds)
     errors = heldout(params, seeds)

@@ -261,17 +261,7 @@ class Trainer:
         one core (`compilation.side_by_side`). The programs are the same, so are the numbers.
         """
         args = self._init_args()
-        state = jax.eval_shape(self._init, *args)
-        shardings = jax.tree.map(
-            lambda sharding, subtree: jax.tree.map(lambda _: sharding, subtree),
-            self._state_shardings,
-            TrainState(*state),
-        )
-        state = jax.tree.map(
-            lambda x, sharding: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding),
-            state,
-            shardings,
-        )
+        state = jax.eval_shape(self._init, *args)  # shapes with the init's out_shardings
         programs = [
             (self._chunk, (state, self._hypers)),
             (self._init, args),

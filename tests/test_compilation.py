@@ -6,6 +6,7 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+from compiles import Compiles
 
 import sfagents  # noqa: F401 - applies the unrolled threefry lowering
 from sfagents import compilation
@@ -54,24 +55,15 @@ def test_unrolled_threefry_draws_the_same_bits_as_the_rolled_loop():
 
 
 def test_side_by_side_compiles_each_program_once_for_its_later_calls():
-    events = []
-
-    def listen(event, duration, **kwargs):
-        events.append(event)
-
     f = jax.jit(lambda x: jnp.sin(x) @ x)
     g = jax.jit(lambda x, y: (x * y).sum())
     x = jnp.arange(16.0).reshape(4, 4)
     x1 = x + 1  # eager ops compile too: before counting
     y = jax.ShapeDtypeStruct((4, 4), jnp.float32)  # shapes suffice
-    jax.monitoring.register_event_duration_secs_listener(listen)
-    try:
+    with Compiles() as ahead:
         compilation.side_by_side([(f, (x,)), (g, (x, y))])
-        compiled = events.count("/jax/core/compile/backend_compile_duration")
+    with Compiles() as later:
         outputs = f(x), g(x, x1)
-        later = events.count("/jax/core/compile/backend_compile_duration") - compiled
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listen)
-    assert compiled == 2 and later == 0
+    assert ahead.count == 2 and later.count == 0
     np.testing.assert_allclose(outputs[0], np.sin(np.asarray(x)) @ np.asarray(x), rtol=1e-6)
     assert float(outputs[1]) == float(np.sum(np.asarray(x) * (np.asarray(x) + 1)))

@@ -4,6 +4,7 @@ import json
 
 import jax
 import numpy as np
+from compiles import Compiles
 
 from configs import phi_learning as phi_config
 from sfagents import config, feature_learning, library, parallel, phi_learning, train
@@ -69,6 +70,16 @@ def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
     assert np.isfinite(info_1["final_train_loss"]["mean"])  # it trained
     for key in ("final_train_loss", "heldout_w3_mse"):
         np.testing.assert_allclose(info_1[key]["mean"], info_2[key]["mean"], rtol=1e-4)
+
+
+def test_feature_stage_compiles_its_two_programs_once(tmp_path):
+    """The regression and its held-out error compile side by side and are then called
+    without compiling again (arguments of the shapes and shardings they compiled for)."""
+    c = tiny(2)
+    c.num_devices = 2
+    with Compiles() as compiles:
+        phi_learning.train_features(c, str(tmp_path))
+    assert compiles.names.count("jit(<lambda>)") == 2, compiles.names
 
 
 def test_feature_regression_sharded_has_no_collective():

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiles import Compiles
 
 from configs import dqn_w3
 from sfagents import actor, checkpointing, compilation, config, parallel, train
@@ -171,23 +172,6 @@ def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
     optimised = optimised.final_evaluation(state)
     np.testing.assert_array_equal(unoptimised, optimised)
     assert np.unique(optimised).size > 1  # episodes that differ: a real evaluation
-
-
-class Compiles:
-    """Counts XLA compilations (not cache loads) while active."""
-
-    EVENT = "/jax/core/compile/backend_compile_duration"
-
-    def __enter__(self):
-        self.count = 0
-        jax.monitoring.register_event_duration_secs_listener(self._listen)
-        return self
-
-    def _listen(self, event, duration, **kwargs):
-        self.count += event == self.EVENT
-
-    def __exit__(self, *exc):
-        jax.monitoring.unregister_event_duration_listener(self._listen)
 
 
 @pytest.mark.parametrize("devices", [1, 2])
