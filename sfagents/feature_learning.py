@@ -128,11 +128,15 @@ def collect(key: jax.Array, env: EnvParams, num_episodes: int) -> tuple:
         key_action, key_env = jax.random.split(key)
         action = jax.random.randint(key_action, (num_episodes,), 0, scavenger.NUM_ACTIONS)
         next_state, out = wrappers.step(key_env, state, action, env, never)
-        return next_state, (state.obs, action, out.phi)
+        return next_state, (state.env, action, out.phi)
 
-    _, (obs, action, phi) = jax.lax.scan(
+    # The images are drawn after the loop, all at once, from the states the loop keeps (the
+    # loop's own image is then unused, and XLA drops it): the same images, in one batched
+    # pass instead of one small pass per step.
+    _, (states, action, phi) = jax.lax.scan(
         one_step, state, jax.random.split(key_run, env.episode_length)
     )
+    obs = jax.vmap(jax.vmap(lambda s: scavenger.observe(s, env)))(states)
     flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
     return flat(obs), flat(action), flat(phi)
 
@@ -173,16 +177,11 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
         size=jnp.zeros((), jnp.int32),
     )
 
-    def iteration(carry, inputs):
+    def iteration(carry, key, fill: bool):
         learner, buffer = carry
-        i, key = inputs
         key_collect, key_keep, key_train = jax.random.split(key, 3)
-        buffer = jax.lax.cond(
-            i < s.fill_iterations,
-            lambda b: add(b, key_keep, *collect(key_collect, env, s.episodes_per_iteration)),
-            lambda b: b,
-            buffer,
-        )
+        if fill:
+            buffer = add(buffer, key_keep, *collect(key_collect, env, s.episodes_per_iteration))
 
         def train_step(learner, key):
             idx = jax.random.randint(key, (s.batch_size,), 0, jnp.maximum(buffer.size, 1))
@@ -200,10 +199,12 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
         return (learner, buffer), jnp.where(ready, jnp.mean(losses), jnp.nan)
 
     keys = jax.random.split(key_loop, s.iterations)
-    (learner, _), losses = jax.lax.scan(
-        iteration, (learner, buffer), (jnp.arange(s.iterations), keys)
+    fill = min(s.fill_iterations, s.iterations)
+    carry, filling = jax.lax.scan(
+        lambda c, k: iteration(c, k, True), (learner, buffer), keys[:fill]
     )
-    return learner.params, learner.head, losses
+    (learner, _), rest = jax.lax.scan(lambda c, k: iteration(c, k, False), carry, keys[fill:])
+    return learner.params, learner.head, jnp.concatenate([filling, rest])
 
 
 def heldout_regression_error(net, params, key: jax.Array, w, env: EnvParams, episodes: int = 100):
