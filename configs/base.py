@@ -77,7 +77,9 @@ def get_config() -> ml_collections.ConfigDict:
     c.train.eval_every_episodes = 200  # training episodes between evaluation points
     c.train.eval_episodes = 10  # greedy evaluation episodes per point and seed
     c.train.eval_episode_length = 50  # steps of an evaluation episode (SPEC section 3)
-    c.train.final_eval_episodes = 1000  # greedy episodes per seed scored once at the end
+    # Greedy episodes per seed scored once at the end; 0: none (results.json's final_eval is
+    # null), for runs whose final score nothing reads (a library's training run).
+    c.train.final_eval_episodes = 1000
     # True: the final evaluation compiles without LLVM's optimisations, about 1 s sooner and
     # 3x slower to run (the same returns); for short runs, whose time is mostly compilation.
     c.train.final_eval_unoptimised = False

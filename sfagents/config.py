@@ -225,7 +225,7 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         num_episodes=num_episodes,
         eval_every_episodes=every,
         eval_episodes=_int(c, "train.eval_episodes", 1),
-        final_eval_episodes=_int(c, "train.final_eval_episodes", 1),
+        final_eval_episodes=_int(c, "train.final_eval_episodes", 0),
         final_eval_unoptimised=bool(c.train.final_eval_unoptimised),
         checkpoint_every_evals=_int(c, "checkpoint.every_evals", 1),
         checkpoint_keep=_int(c, "checkpoint.keep", 1),

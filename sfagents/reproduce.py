@@ -30,7 +30,10 @@ written in `SCALES`: Fig. 6 evaluates 100 episodes per task and seed (1,000
 per task over the 10 seeds, SPEC section 4.3), Fig. 5A's regressed w trains for
 100 episodes (5,000 transitions; the paper's claim is about the first 800, and
 in 400 episodes the curve measured flat from about the 150th transition on)
-and Fig. 5B's curves stop at the 30 episodes the figure shows. `quick` cuts
+and Fig. 5B's curves stop at the 30 episodes the figure shows. At every scale the
+runs whose final score the report does not read (sf_34 and sf_5, whose libraries Fig. 6
+evaluates itself, and phi_2, phi_3, phi_4) skip their final evaluation
+(`train.final_eval_episodes=0`: nothing compiled or run). `quick` cuts
 budgets and seeds to what still shows each figure's result in minutes; `tiny`
 is for tests (seconds a run, numbers meaningless).
 """
@@ -163,16 +166,21 @@ class Job:
         ]
 
 
-def _final_eval(b: Budget) -> list[str]:
+def _final_eval(b: Budget, read: bool = True) -> list[str]:
+    """The final evaluation of a run whose final score the report `read`s; the others skip it
+    (nothing compiled or run: the libraries of Fig. 6 and of the learned features)."""
+    episodes = b.final_eval_episodes if read else 0
     return [
-        f"train.final_eval_episodes={b.final_eval_episodes}",
+        f"train.final_eval_episodes={episodes}",
         f"train.final_eval_unoptimised={b.final_eval_unoptimised}",
     ]
 
 
-def _training(b: Budget, episodes: int | None, default_episodes: int) -> list[str]:
+def _training(
+    b: Budget, episodes: int | None, default_episodes: int, read_final: bool = True
+) -> list[str]:
     """Seeds, budget and evaluation points of a training run at budget `b`."""
-    out = [f"num_seeds={b.seeds}", *_final_eval(b)]
+    out = [f"num_seeds={b.seeds}", *_final_eval(b, read_final)]
     total = episodes or default_episodes
     if episodes is not None:
         out.append(f"train.num_episodes={episodes}")
@@ -202,7 +210,7 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
     regress = [f"num_seeds={b.seeds}", *_final_eval(b)]
     phi = [
         f"num_seeds={b.seeds}",
-        *_final_eval(b),
+        *_final_eval(b, read=False),
         f"phi_learning.regress_episodes={b.fig5b_episodes}",
         f"phi_learning.regress_eval_episodes={b.regress_eval_episodes}",
     ]
@@ -213,11 +221,18 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
         ]
     if b.phi_sf_episodes is not None:
         phi.append(f"phi_learning.sf_episodes={b.phi_sf_episodes}")
-    sf = lambda n: _training(b, b.sf_episodes, max(20_000, 10_000 * n))  # noqa: E731
+    # sf_12's final score is Fig. 5A's GPI line; Fig. 6 evaluates the libraries itself.
+    sf = lambda n, read: _training(b, b.sf_episodes, max(20_000, 10_000 * n), read)  # noqa: E731
     eval_flags = " ".join(f for f in (b.xla_flags, b.eval_xla_flags) if f)
     jobs = [
         Job("dqn_w3", "dqn_w3.py", tuple(_training(b, b.dqn_episodes, 20_000)), (), ("5a",)),
-        Job("sf_12", "sf_library.py:policies=12", tuple(sf(2)), (), ("5a", "6a", "6b", "7")),
+        Job(
+            "sf_12",
+            "sf_library.py:policies=12",
+            tuple(sf(2, True)),
+            (),
+            ("5a", "6a", "6b", "7"),
+        ),
         Job(
             "regress_w",
             f"regress_w.py:figure=5a,library={lib12}",
@@ -234,7 +249,9 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
         ),
         *[Job(f"phi_{c}", f"phi_learning.py:dim={c}", tuple(phi), (), ("5b",)) for c in (2, 3, 4)],
         *[
-            Job(f"sf_{n}", f"sf_library.py:policies={n}", tuple(sf(len(n))), (), ("6a", "6b"))
+            Job(
+                f"sf_{n}", f"sf_library.py:policies={n}", tuple(sf(len(n), False)), (), ("6a", "6b")
+            )
             for n in FIG6_TRAINED
         ],
         *[

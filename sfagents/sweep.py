@@ -158,7 +158,13 @@ def members(
             _assign(c, axis.field, value)
         name = member_name(axes, values)
         overrides = {a.field: v for a, v in zip(axes, values, strict=True)}
-        out.append(Member(name, overrides, c, config_lib.validate(c, agents)))
+        settings = config_lib.validate(c, agents)
+        if settings.final_eval_episodes == 0:  # the summary compares the members by it
+            raise SweepError(
+                f"config.train.final_eval_episodes=0 is invalid in a sweep (member {name}): "
+                "allowed an int >= 1"
+            )
+        out.append(Member(name, overrides, c, settings))
     return out
 
 

@@ -254,19 +254,18 @@ class Trainer:
         return parallel.put(self.slots.seed, per_seed), parallel.put(self.slots.index, per_seed)
 
     def precompile(self) -> None:
-        """Compiles the run's three programs (init, chunk, final evaluation) side by side,
-        one thread each, before the first is needed; later calls find them compiled.
+        """Compiles the run's programs (init, chunk, and the final evaluation unless
+        `final_eval_episodes` is 0) side by side, one thread each, before the first is
+        needed; later calls find them compiled.
 
         Otherwise a run compiles them one after the other as it first calls them, each on
         one core (`compilation.side_by_side`). The programs are the same, so are the numbers.
         """
         args = self._init_args()
         state = jax.eval_shape(self._init, *args)  # shapes with the init's out_shardings
-        programs = [
-            (self._chunk, (state, self._hypers)),
-            (self._init, args),
-            (self._final, (state.seeds.learner.params, *self._final_args())),
-        ]
+        programs = [(self._chunk, (state, self._hypers)), (self._init, args)]
+        if self.settings.final_eval_episodes > 0:
+            programs.append((self._final, (state.seeds.learner.params, *self._final_args())))
         compilation.side_by_side(programs)
 
     # -- the chunk -------------------------------------------------------------------------
@@ -450,11 +449,13 @@ def run_outputs(
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
         ckpt.close()
-    final_returns = trainer.final_evaluation(state).mean(axis=-1)  # per slot
+    final_returns = (  # per slot
+        trainer.final_evaluation(state).mean(axis=-1) if s.final_eval_episodes > 0 else None
+    )
     params = parallel.to_host(state.seeds.learner.params) if _exports(outputs) else None
     all_results = []
     for out in outputs:
-        results = _results(out, final_returns[out.slots])
+        results = _results(out, None if final_returns is None else final_returns[out.slots])
         export = EXPORTS.get(out.settings.agent)
         if writer and export is not None:
             export(out.settings, jax.tree.map(lambda x, o=out: x[o.slots], params), out.workdir)
@@ -483,12 +484,15 @@ def _exports(outputs: list[Output]) -> bool:
     return any(out.settings.agent in EXPORTS for out in outputs)
 
 
-def _results(out: Output, final_returns: np.ndarray) -> dict:
-    """results.json of one output from its metric rows and its final returns [num_seeds]."""
+def _results(out: Output, final_returns: np.ndarray | None) -> dict:
+    """results.json of one output from its metric rows and its final returns [num_seeds]
+    (None without a final evaluation: `final_eval` is then null)."""
     s = out.settings
     final = metrics.read_rows(os.path.join(out.workdir, "metrics.jsonl"))[-1]
     return {
-        "final_eval": {
+        "final_eval": None
+        if final_returns is None
+        else {
             **metrics.mean_sem(final_returns),
             "per_seed": final_returns.tolist(),
             "episodes_per_seed": s.final_eval_episodes,

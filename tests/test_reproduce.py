@@ -50,6 +50,19 @@ def test_full_scale_keeps_the_spec_budgets():
             assert "num_seeds=10" in job.overrides, job.name
 
 
+@pytest.mark.parametrize("scale", list(reproduce.SCALES))
+def test_only_runs_whose_final_score_the_report_reads_evaluate_at_the_end(scale):
+    final = {
+        j.name: next(o for o in j.overrides if o.startswith("train.final_eval_episodes="))
+        for j in reproduce.plan(scale)
+        if not j.name.startswith("gpi")
+    }
+    skipped = {name for name, o in final.items() if o.endswith("=0")}
+    assert skipped == {"sf_34", "sf_5", "phi_2", "phi_3", "phi_4"}
+    episodes = reproduce.SCALES[scale].final_eval_episodes
+    assert {final[n] for n in final.keys() - skipped} == {f"train.final_eval_episodes={episodes}"}
+
+
 def test_plan_gives_each_run_its_scales_xla_flags():
     o0 = "--xla_backend_optimization_level=0"
     flags = lambda scale: {j.name: j.xla_flags for j in reproduce.plan(scale)}  # noqa: E731

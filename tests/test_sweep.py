@@ -88,6 +88,9 @@ def test_unknown_fields_and_bad_values_fail_in_one_line():
         sweep.members(base, sweep.parse_axes(["seed=[0.5]"]), AGENTS)
     with pytest.raises(config.ConfigError, match=r"config.learner.learning_rate=-1.0 is invalid"):
         sweep.members(base, sweep.parse_axes(["learner.learning_rate=[1e-3,-1.0]"]), AGENTS)
+    # The summary compares members by their final evaluation, so a sweep needs one.
+    with pytest.raises(sweep.SweepError, match="final_eval_episodes=0 is invalid in a sweep"):
+        sweep.members(base, sweep.parse_axes(["train.final_eval_episodes=[10,0]"]), AGENTS)
 
 
 def test_groups_batch_seeds_and_traced_hyperparameters_only():

@@ -2,6 +2,7 @@
 runs, resumed = uninterrupted, scan = Python loop; and guards (one trace, seeds differ)."""
 
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jnp
@@ -194,3 +195,28 @@ def test_precompiled_run_compiles_nothing_more_and_gives_the_same_numbers(device
     for a, b in zip(rows, rows_ref, strict=True):
         for k in a:
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_run_without_final_evaluation_compiles_and_runs_none(tmp_path):
+    """`train.final_eval_episodes=0`: the run compiles only init and chunk, writes
+    `final_eval: null`, and trains exactly as the run that evaluates at the end."""
+    outputs = {}
+    for episodes in (0, 4):
+        s = settings(**{"train.final_eval_episodes": episodes})
+        workdir = tmp_path / str(episodes)
+        workdir.mkdir()
+        with Compiles() as compiled:
+            (results,) = train.run_outputs(
+                train.Trainer(s), [train.Output(s, str(workdir))], str(workdir / "checkpoints")
+            )
+        outputs[episodes] = compiled.names, results, (workdir / "metrics.jsonl").read_text()
+    (names_none, none, rows_none), (names_final, final, rows_final) = outputs[0], outputs[4]
+    assert none["final_eval"] is None
+    assert final["final_eval"]["n_seeds"] == 2 and final["final_eval"]["episodes_per_seed"] == 4
+    assert "jit(_final_one)" in names_final and "jit(_final_one)" not in names_none
+    strip = lambda text: [  # noqa: E731
+        {k: v for k, v in json.loads(line).items() if k != "elapsed_s"}
+        for line in text.splitlines()
+    ]
+    assert strip(rows_none) == strip(rows_final)
+    assert none["final_eval_return"] == final["final_eval_return"]
