@@ -24,13 +24,16 @@ def side_by_side(programs: list[tuple[Callable, tuple]]) -> None:
 
     XLA compiles a program on one core and releases Python's lock while it does, and a run
     otherwise compiles its programs one after the other as it first calls them, so where a
-    core is free the compilations overlap. Single-process only: a mesh over processes
-    compiles collectively, in step, and there this does nothing.
+    core is free the compilations overlap. Lowering (tracing to StableHLO) is Python and
+    holds the lock, so it runs here, one program after the other in the order given, and
+    each program's compilation starts as soon as it is lowered: put the longest first.
+    Single-process only: a mesh over processes compiles collectively, in step, and there
+    this does nothing.
     """
     if jax.process_count() > 1 or not programs:
         return
     with futures.ThreadPoolExecutor(len(programs)) as pool:
-        done = [pool.submit(lambda f, a: f.lower(*a).compile(), f, a) for f, a in programs]
+        done = [pool.submit(f.lower(*a).compile) for f, a in programs]
         for d in done:
             d.result()
 
