@@ -15,6 +15,7 @@ from collections.abc import Callable
 from concurrent import futures
 
 import jax
+import numpy as np
 
 
 def side_by_side(programs: list[tuple[Callable, tuple]]) -> None:
@@ -32,10 +33,23 @@ def side_by_side(programs: list[tuple[Callable, tuple]]) -> None:
     """
     if jax.process_count() > 1 or not programs:
         return
+    compiling = {}
     with futures.ThreadPoolExecutor(len(programs)) as pool:
-        done = [pool.submit(f.lower(*a).compile) for f, a in programs]
-        for d in done:
-            d.result()
+        for f, a in programs:
+            if (f, _signature(a)) not in compiling:  # a repeat is the same program
+                compiling[f, _signature(a)] = pool.submit(f.lower(*a).compile)
+        for done in compiling.values():
+            done.result()
+
+
+def _signature(args: tuple) -> tuple:
+    """What a jitted function's program depends on in its arguments: the tree, and each
+    leaf's shape, dtype and sharding."""
+    leaves, tree = jax.tree.flatten(args)
+    return tree, tuple(
+        (np.shape(x), str(getattr(x, "dtype", type(x))), str(getattr(x, "sharding", None)))
+        for x in leaves
+    )
 
 
 def jit_once(fn, **kwargs):

@@ -15,6 +15,7 @@ e.g. "phi": the environment's true features), `env` (EnvParams fields),
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import os
@@ -157,14 +158,24 @@ def evaluation(
 ) -> tuple[Callable, tuple]:
     """`evaluate`'s program and its arguments, uncalled: `run(*args)` is its returns (so
     several can compile side by side first, `compilation.side_by_side`)."""
-    tasks = check_tasks(library, tasks)
+    tasks = np.asarray(check_tasks(library, tasks))
     env = env or EnvParams(**{**_env_dict(library.env), "episode_length": 50})
-    members = [(m.params, _net(m)) for m in library.members]
+    nets = tuple(_net(m) for m in library.members)
+    run = _evaluation_program(nets, env, num_episodes, env_reward, tasks.tobytes(), tasks.shape)
+    params = [m.params for m in library.members]
+    return run, (params, jax.random.split(key, library.num_seeds))
+
+
+@functools.lru_cache(maxsize=64)
+def _evaluation_program(nets, env, num_episodes, env_reward, tasks_bytes, tasks_shape):
+    """`evaluation`'s jitted program, one per network layout and evaluation: libraries of
+    the same shapes (Fig. 6A's Pi12 and Pi34) share it, and so its compilation."""
+    tasks = jnp.asarray(np.frombuffer(tasks_bytes, np.float32).reshape(tasks_shape))
 
     def one_seed(params_list, key):
         def gpi_return(w, key):
             def policy(obs, _):
-                out = [net.apply(p, obs) for p, (_, net) in zip(params_list, members, strict=True)]
+                out = [net.apply(p, obs) for p, net in zip(params_list, nets, strict=True)]
                 return gpi.gpi_action(jnp.concatenate(out, axis=-3), w), ()
 
             return actor.evaluate(policy, env, key, num_episodes, w=None if env_reward else w)
@@ -172,11 +183,8 @@ def evaluation(
         # The tasks share the seed's parameters: one batch of K x N episodes (plain matmuls).
         return jax.vmap(gpi_return)(tasks, jax.random.split(key, tasks.shape[0]))
 
-    keys = jax.random.split(key, library.num_seeds)
-    params = [p for p, _ in members]
     # Seeds one after another (their parameters differ; a vmap would batch the matmuls).
-    run = jax.jit(lambda params, keys: jax.lax.map(lambda a: one_seed(*a), (params, keys)))
-    return run, (params, keys)
+    return jax.jit(lambda params, keys: jax.lax.map(lambda a: one_seed(*a), (params, keys)))
 
 
 def select(library: Library, indices) -> Library:

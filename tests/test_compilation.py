@@ -67,3 +67,15 @@ def test_side_by_side_compiles_each_program_once_for_its_later_calls():
     assert ahead.count == 2 and later.count == 0
     np.testing.assert_allclose(outputs[0], np.sin(np.asarray(x)) @ np.asarray(x), rtol=1e-6)
     assert float(outputs[1]) == float(np.sum(np.asarray(x) * (np.asarray(x) + 1)))
+
+
+def test_side_by_side_compiles_a_repeated_program_once():
+    """The same jitted function for arguments of the same shapes is one program (Fig. 6A's
+    Pi12 and Pi34); other shapes are another."""
+    f = jax.jit(lambda x: jnp.cos(x).sum())
+    a, b, other = jnp.ones((3, 5)), jnp.zeros((3, 5)), jnp.ones((2, 5))
+    with Compiles() as ahead:
+        compilation.side_by_side([(f, (a,)), (f, (b,)), (f, (other,))])
+    with Compiles() as later:
+        f(a), f(b)
+    assert ahead.count == 2 and later.count == 0

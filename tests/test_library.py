@@ -16,8 +16,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiles import Compiles
 
-from sfagents import library, networks
+from sfagents import compilation, library, networks
 from sfagents.envs.scavenger import EnvParams
 from sfagents.library import LibraryError
 
@@ -211,6 +212,22 @@ def test_evaluate_shape_and_gpi_over_duplicates_is_unchanged():
     doubled = library.add(lib, lib)
     assert doubled.policies.shape == (6, 2)
     np.testing.assert_array_equal(library.evaluate(doubled, tasks, key, num_episodes=4), returns)
+
+
+def test_libraries_of_the_same_shapes_share_one_evaluation_program():
+    """Fig. 6A's Pi12 and Pi34: one compilation for both, each scored on its own networks."""
+    a = tiny_library()
+    b = library.create(make_member(3, [[1, 1], [-1, 1]]), EnvParams())
+    tasks, key = [[1.0, -1.0], [0.0, 1.0]], jax.random.key(5)
+    programs = [library.evaluation(lib, tasks, key, num_episodes=6) for lib in (a, b)]
+    assert programs[0][0] is programs[1][0]
+    with Compiles() as compiled:
+        compilation.side_by_side(programs)
+    assert compiled.count == 1
+    returns_a, returns_b = (np.asarray(run(*args)) for run, args in programs)
+    assert not np.array_equal(returns_a, returns_b)  # the networks are data, not constants
+    other_tasks = library.evaluation(a, [[1.0, 0.0], [0.0, 1.0]], key, num_episodes=6)[0]
+    assert other_tasks is not programs[0][0]
 
 
 @pytest.mark.parametrize("tasks", [[1.0, 0.0, 0.0], [1.0], [[1.0, 0.0, 1.0]], [[[1.0, 0.0]]]])
