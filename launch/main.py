@@ -16,6 +16,7 @@ otherwise. Compiled programs are cached in ~/.cache/sfagents/jax
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -120,10 +121,13 @@ def main(argv):
         fail("--workdir is required: the run directory to create or resume")
     if config.job == "gpi_eval":
         return run_gpi_eval(config, workdir)
-    if config.job == "phi_learning":
+    if config.job in ("phi_learning", "phi_features"):
         return run_phi_learning(config, workdir)
     if config.job != "train":
-        fail(f"config.job={config.job!r} is invalid: allowed 'train', 'gpi_eval', 'phi_learning'")
+        fail(
+            f"config.job={config.job!r} is invalid: allowed 'train', 'gpi_eval', "
+            "'phi_learning', 'phi_features'"
+        )
     try:
         settings = config_lib.validate(config, tuple(train.AGENTS))
         parallel.seed_mesh(settings.num_seeds, settings.num_devices)
@@ -169,19 +173,32 @@ def run_job(job) -> int:
 
 
 def run_phi_learning(config, workdir: str) -> int:
-    """The learned-features pipeline (configs/phi_learning.py): three resumable stages."""
+    """The learned-features pipeline (configs/phi_learning.py): three resumable stages; or
+    its first stage for several dimensions together (configs/phi_features.py)."""
     from sfagents import config as config_lib
     from sfagents import metrics, phi_learning, train
 
-    dim = config.phi_learning.dim
-    if not isinstance(dim, int) or dim < 1:
-        fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
-    try:
-        for stage in phi_learning.stage_configs(config, workdir):
-            if stage.agent == "sf":  # the regress_w stage needs files made by earlier stages
-                config_lib.validate(stage, tuple(train.AGENTS))
-    except config_lib.ConfigError as error:
-        fail(str(error))
+    if config.job == "phi_features":
+        dims = tuple(config.phi_learning.dims)
+        if not dims or len(set(dims)) != len(dims) or not all(_positive(d) for d in dims):
+            fail(f"config.phi_learning.dims={dims!r} is invalid: allowed distinct ints >= 1")
+        run = phi_learning.run_features
+    else:
+        dim = config.phi_learning.dim
+        if not _positive(dim):
+            fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
+        if config.phi_learning.model:
+            try:
+                phi_learning.train_features(config, workdir)  # reads the model's dimension
+            except ValueError as error:
+                fail(str(error))
+        try:
+            for stage in phi_learning.stage_configs(config, workdir):
+                if stage.agent == "sf":  # the regress_w stage needs files made by earlier stages
+                    config_lib.validate(stage, tuple(train.AGENTS))
+        except config_lib.ConfigError as error:
+            fail(str(error))
+        run = functools.partial(phi_learning.run, progress=_PROGRESS.value)
     config_path = os.path.join(workdir, "config.json")
     data = resolved(config)
     if os.path.exists(config_path) and not _RESTART.value:
@@ -198,7 +215,11 @@ def run_phi_learning(config, workdir: str) -> int:
         shutil.rmtree(workdir)
     os.makedirs(workdir, exist_ok=True)
     metrics.write_json(config_path, data)
-    return run_job(lambda: phi_learning.run(config, workdir, progress=_PROGRESS.value))
+    return run_job(lambda: run(config, workdir))
+
+
+def _positive(n) -> bool:
+    return isinstance(n, int) and not isinstance(n, bool) and n >= 1
 
 
 def run_gpi_eval(config, workdir: str) -> int:

@@ -161,14 +161,29 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
 
     jit- and vmap-able over keys (seeds).
     """
+    return train_together(key, settings, (settings.dim,), env)[0]
+
+
+def train_together(
+    key: jax.Array, settings: Settings, dims: tuple[int, ...], env: EnvParams | None = None
+) -> list[tuple]:
+    """`train` for several feature dimensions c at once, on one stream of data: per c in
+    `dims`, (params, head, losses), each what `train` gives for that c alone (the same keys:
+    the same buffer, minibatches and initial draws), with the data collected once.
+
+    jit- and vmap-able over keys (seeds).
+    """
     s = settings
     env = env or EnvParams(episode_length=s.episode_length)
-    net = model(s.dim, s.hidden)
+    nets = [model(dim, s.hidden) for dim in dims]
     tasks = jnp.asarray(TRAIN_TASKS)
     per_iteration = 2 * s.episodes_per_iteration * env.num_objects  # at most 2 x pickups
     capacity = s.fill_iterations * per_iteration
     key_init, key_loop = jax.random.split(key)
-    learner = init_learner(net, key_init, env.obs_shape, s.dim, len(tasks), s.learning_rate)
+    learners = [
+        init_learner(net, key_init, env.obs_shape, dim, len(tasks), s.learning_rate)
+        for net, dim in zip(nets, dims, strict=True)
+    ]
     inputs = jax.eval_shape(scavenger.nonzero_part, jax.ShapeDtypeStruct(env.obs_shape, jnp.uint8))
     buffer = Buffer(
         obs=jnp.zeros((capacity, *inputs.shape), jnp.uint8),
@@ -178,12 +193,12 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
     )
 
     def iteration(carry, key, fill: bool):
-        learner, buffer = carry
+        learners, buffer = carry
         key_collect, key_keep, key_train = jax.random.split(key, 3)
         if fill:
             buffer = add(buffer, key_keep, *collect(key_collect, env, s.episodes_per_iteration))
 
-        def train_step(learner, key):
+        def train_step(net, learner, key):
             idx = jax.random.randint(key, (s.batch_size,), 0, jnp.maximum(buffer.size, 1))
             obs = buffer.obs[idx].astype(jnp.float32)
             targets = buffer.phi[idx] @ tasks.T
@@ -191,20 +206,25 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
                 net, learner, obs, buffer.action[idx], targets, s.learning_rate, cut=True
             )
 
-        trained, losses = jax.lax.scan(
-            train_step, learner, jax.random.split(key_train, s.steps_per_iteration)
-        )
         ready = buffer.size >= s.min_size
-        learner = jax.tree.map(lambda a, b: jnp.where(ready, a, b), trained, learner)
-        return (learner, buffer), jnp.where(ready, jnp.mean(losses), jnp.nan)
+        keys = jax.random.split(key_train, s.steps_per_iteration)
+        out, losses = [], []
+        for net, learner in zip(nets, learners, strict=True):
+            trained, loss = jax.lax.scan(lambda x, k, net=net: train_step(net, x, k), learner, keys)
+            out.append(jax.tree.map(lambda a, b: jnp.where(ready, a, b), trained, learner))
+            losses.append(jnp.where(ready, jnp.mean(loss), jnp.nan))
+        return (out, buffer), losses
 
     keys = jax.random.split(key_loop, s.iterations)
     fill = min(s.fill_iterations, s.iterations)
     carry, filling = jax.lax.scan(
-        lambda c, k: iteration(c, k, True), (learner, buffer), keys[:fill]
+        lambda c, k: iteration(c, k, True), (learners, buffer), keys[:fill]
     )
-    (learner, _), rest = jax.lax.scan(lambda c, k: iteration(c, k, False), carry, keys[fill:])
-    return learner.params, learner.head, jnp.concatenate([filling, rest])
+    (learners, _), rest = jax.lax.scan(lambda c, k: iteration(c, k, False), carry, keys[fill:])
+    return [
+        (learner.params, learner.head, jnp.concatenate([a, b]))
+        for learner, a, b in zip(learners, filling, rest, strict=True)
+    ]
 
 
 def heldout_regression_error(net, params, key: jax.Array, w, env: EnvParams, episodes: int = 100):
@@ -271,19 +291,30 @@ def save_model(path: str, params, dim: int, hidden, info: dict | None = None) ->
         raise
 
 
-def load_model(path: str) -> FeatureModel:
-    """Reads a model written by `save_model`; ValueError naming the path if missing or corrupt."""
+def read_metadata(path: str) -> dict:
+    """A saved model's metadata.json (dim, hidden, num_seeds and the training's numbers);
+    ValueError naming the path if missing or unreadable."""
     import json
     import os
-
-    import orbax.checkpoint as ocp
 
     meta_path = os.path.join(path, "metadata.json")
     if not os.path.isfile(meta_path):
         raise ValueError(f"feature model {path!r} not found: no metadata.json (save_model)")
     try:
         with open(meta_path) as f:
-            meta = json.load(f)
+            return json.load(f)
+    except (OSError, ValueError) as error:
+        raise ValueError(f"feature model {path!r} is corrupt: {type(error).__name__}") from None
+
+
+def load_model(path: str) -> FeatureModel:
+    """Reads a model written by `save_model`; ValueError naming the path if missing or corrupt."""
+    import os
+
+    import orbax.checkpoint as ocp
+
+    meta = read_metadata(path)
+    try:
         net = model(meta["dim"], tuple(meta["hidden"]))
         shapes = jax.eval_shape(
             lambda: jax.vmap(net.init, in_axes=(0, None))(

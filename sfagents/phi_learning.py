@@ -2,7 +2,9 @@
 
 1. `phi_model/`: phi_tilde of dimension c, trained by multitask regression
    (`feature_learning.train`) for every seed, with its reward-regression
-   error on the held-out task w3;
+   error on the held-out task w3; or none, when `phi_learning.model` names a model
+   trained elsewhere (a `phi_features` job's, `run_features`: several c trained together
+   on one stream of data, each what its own job would train);
 2. `sf/`: an SF run (agent "sf") of the policies eye(c) over phi_tilde, 40-step
    episodes; it leaves `sf/library/` (its evaluation curve is GPI on the first
    policy's w, scored on the task's reward: a sanity signal, not a result);
@@ -25,10 +27,16 @@ from sfagents import config as config_lib
 from sfagents.envs.scavenger import EnvParams
 
 
+def model_path(c, workdir: str) -> str:
+    """Where the job's phi_tilde is: `phi_learning.model` when given (a model trained
+    elsewhere, e.g. by a `phi_features` job), else its own `phi_model/`."""
+    return os.path.abspath(c.phi_learning.model or os.path.join(workdir, "phi_model"))
+
+
 def stage_configs(c, workdir: str):
     """The configs of stages 2 and 3, derived from the job's config `c`."""
     dim = c.phi_learning.dim
-    model = os.path.abspath(os.path.join(workdir, "phi_model"))
+    model = model_path(c, workdir)
     sf = copy.deepcopy(c)
     sf.unlock()
     sf.job, sf.agent = "train", "sf"
@@ -54,47 +62,85 @@ def stage_configs(c, workdir: str):
 
 
 def train_features(c, workdir: str) -> dict:
-    """Stage 1 (skipped when `phi_model/` exists): returns its metadata."""
-    path = os.path.join(workdir, "phi_model")
-    if os.path.exists(os.path.join(path, "metadata.json")):
-        with open(os.path.join(path, "metadata.json")) as f:
-            return json.load(f)
-    s = feature_learning.Settings(
-        dim=c.phi_learning.dim,
-        hidden=tuple(c.network.hidden),
-        iterations=c.phi_learning.iterations,
-        fill_iterations=c.phi_learning.fill_iterations,
-    )
-    # Seeds sharded over the devices like a training run's (the regression is compute-bound).
-    mesh = parallel.seed_mesh(c.num_seeds, c.num_devices)
-    per_seed = parallel.per_seed(mesh)
-    seeds = parallel.put(np.arange(c.seed, c.seed + c.num_seeds, dtype=np.uint32), per_seed)
-    regress = jax.jit(
-        jax.vmap(lambda seed: feature_learning.train(jax.random.key(seed), s)),
-        out_shardings=per_seed,
-    )
-    net = feature_learning.model(s.dim, s.hidden)
-    env = EnvParams(episode_length=s.episode_length)
-    heldout = jax.jit(
-        jax.vmap(
-            lambda p, seed: feature_learning.heldout_regression_error(
-                net, p, jax.random.fold_in(jax.random.key(seed), 1), (1.0, -1.0), env
+    """Stage 1: returns the metadata of the job's model, which it trains into `phi_model/`
+    unless that exists or `phi_learning.model` names one (then of dimension `dim`)."""
+    path = model_path(c, workdir)
+    if c.phi_learning.model:
+        field = f"config.phi_learning.model={c.phi_learning.model!r} is invalid"
+        try:
+            info = feature_learning.read_metadata(path)
+        except ValueError as error:
+            raise ValueError(f"{field}: {error}") from None
+        if info["dim"] != c.phi_learning.dim:
+            raise ValueError(
+                f"{field}: allowed a model of dimension {c.phi_learning.dim} (it has {info['dim']})"
             )
+        return info
+    return train_models(c, (c.phi_learning.dim,), [path])[0]
+
+
+def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
+    """The models of dimensions `dims`, trained together (`feature_learning.train_together`:
+    one data stream, each model what it would be alone) for `c.num_seeds` seeds, each saved
+    at its path with its held-out error on w3; a path that already holds a model is kept.
+    Returns each model's metadata."""
+    done = [os.path.exists(os.path.join(p, "metadata.json")) for p in paths]
+    todo = tuple(d for d, ok in zip(dims, done, strict=True) if not ok)
+    if todo:
+        s = feature_learning.Settings(
+            hidden=tuple(c.network.hidden),
+            iterations=c.phi_learning.iterations,
+            fill_iterations=c.phi_learning.fill_iterations,
         )
-    )
-    params_shape = jax.eval_shape(regress, seeds)[0]  # with its out_shardings
-    compilation.side_by_side([(regress, (seeds,)), (heldout, (params_shape, seeds))])
-    params, head, losses = regress(seeds)
-    errors = heldout(params, seeds)
-    final_loss = np.asarray(losses)[:, -1]
-    info = {
-        "final_train_loss": metrics.mean_sem(final_loss),
-        "heldout_w3_mse": metrics.mean_sem(np.asarray(errors["mse"])),
-        "heldout_w3_unexplained": metrics.mean_sem(np.asarray(errors["unexplained"])),
-        "seeds": list(range(c.seed, c.seed + c.num_seeds)),
+        # Seeds sharded over the devices like a training run's (the regression is compute-bound).
+        mesh = parallel.seed_mesh(c.num_seeds, c.num_devices)
+        per_seed = parallel.per_seed(mesh)
+        seeds = parallel.put(np.arange(c.seed, c.seed + c.num_seeds, dtype=np.uint32), per_seed)
+        regress = jax.jit(
+            jax.vmap(lambda seed: feature_learning.train_together(jax.random.key(seed), s, todo)),
+            out_shardings=per_seed,
+        )
+        env = EnvParams(episode_length=s.episode_length)
+        heldout = [_heldout(feature_learning.model(dim, s.hidden), env) for dim in todo]
+        shapes = jax.eval_shape(regress, seeds)  # with its out_shardings
+        compilation.side_by_side(
+            [(regress, (seeds,))]
+            + [(h, (out[0], seeds)) for h, out in zip(heldout, shapes, strict=True)]
+        )
+        trained = regress(seeds)
+        for dim, h, (params, _, losses) in zip(todo, heldout, trained, strict=True):
+            errors = h(params, seeds)
+            info = {
+                "final_train_loss": metrics.mean_sem(np.asarray(losses)[:, -1]),
+                "heldout_w3_mse": metrics.mean_sem(np.asarray(errors["mse"])),
+                "heldout_w3_unexplained": metrics.mean_sem(np.asarray(errors["unexplained"])),
+                "seeds": list(range(c.seed, c.seed + c.num_seeds)),
+            }
+            path = paths[dims.index(dim)]
+            feature_learning.save_model(path, params, dim, s.hidden, info)
+    return [feature_learning.read_metadata(p) for p in paths]
+
+
+def _heldout(net, env: EnvParams):
+    """The held-out w3 regression error of a model, per seed (seeds vmapped)."""
+
+    def heldout_error(params, seed):
+        key = jax.random.fold_in(jax.random.key(seed), 1)
+        return feature_learning.heldout_regression_error(net, params, key, (1.0, -1.0), env)
+
+    return jax.jit(jax.vmap(heldout_error))
+
+
+def run_features(c, workdir: str) -> dict:
+    """The `phi_features` job: the models of `phi_learning.dims` trained together, as
+    `workdir/phi_<c>/`; returns (and writes) its results.json, their metadata by c."""
+    dims = tuple(c.phi_learning.dims)
+    paths = [os.path.join(workdir, f"phi_{dim}") for dim in dims]
+    results = {
+        f"phi_{dim}": info for dim, info in zip(dims, train_models(c, dims, paths), strict=True)
     }
-    feature_learning.save_model(path, params, s.dim, s.hidden, info)
-    return {"dim": s.dim, **info}
+    metrics.write_json(os.path.join(workdir, "results.json"), results)
+    return results
 
 
 def run(c, workdir: str, progress: bool = True) -> dict:

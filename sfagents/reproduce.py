@@ -15,7 +15,9 @@ Which runs serve which figure (DIR/runs/<name>):
       is GPE + GPI with the true w3), regress_w (GPI with a w regressed online,
       evaluated after every training episode).
   5B: the first 30 episodes of regress_w (true phi), and phi_2, phi_3, phi_4
-      (learned phi_tilde of dimension 2, 3, 4).
+      (learned phi_tilde of dimension 2, 3, 4: the SFs and the regressed w over the
+      models of phi_features, which trains the three on one stream of data, each as its
+      phi_c would alone).
   6A, 6B: sf_12, sf_34 and sf_5, the disjoint sets of Fig. 6A each trained together
       (20,000 episodes each: 10,000 per policy in sf_12 and sf_34), and gpi_6a,
       gpi_6b, which evaluate them and the sets grown from their policies by adding
@@ -208,17 +210,19 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
     b = SCALES[scale]
     lib12 = os.path.join(runs, "sf_12", "library")
     regress = [f"num_seeds={b.seeds}", *_final_eval(b)]
+    features = [f"num_seeds={b.seeds}"]
+    if b.phi_iterations is not None:
+        features += [
+            f"phi_learning.iterations={b.phi_iterations}",
+            f"phi_learning.fill_iterations={max(1, b.phi_iterations // 4)}",
+        ]
     phi = [
-        f"num_seeds={b.seeds}",
+        *features,
         *_final_eval(b, read=False),
         f"phi_learning.regress_episodes={b.fig5b_episodes}",
         f"phi_learning.regress_eval_episodes={b.regress_eval_episodes}",
     ]
-    if b.phi_iterations is not None:
-        phi += [
-            f"phi_learning.iterations={b.phi_iterations}",
-            f"phi_learning.fill_iterations={max(1, b.phi_iterations // 4)}",
-        ]
+    model = lambda c: f"phi_learning.model={os.path.join(runs, 'phi_features', f'phi_{c}')}"  # noqa: E731
     if b.phi_sf_episodes is not None:
         phi.append(f"phi_learning.sf_episodes={b.phi_sf_episodes}")
     # sf_12's final score is Fig. 5A's GPI line; Fig. 6 evaluates the libraries itself.
@@ -247,7 +251,17 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
             ("sf_12",),
             ("5a", "5b"),
         ),
-        *[Job(f"phi_{c}", f"phi_learning.py:dim={c}", tuple(phi), (), ("5b",)) for c in (2, 3, 4)],
+        Job("phi_features", "phi_features.py", tuple(features), (), ("5b",)),
+        *[
+            Job(
+                f"phi_{c}",
+                f"phi_learning.py:dim={c}",
+                (*phi, model(c)),
+                ("phi_features",),
+                ("5b",),
+            )
+            for c in (2, 3, 4)
+        ],
         *[
             Job(
                 f"sf_{n}", f"sf_library.py:policies={n}", tuple(sf(len(n), False)), (), ("6a", "6b")

@@ -527,6 +527,19 @@ def test_train_two_keys_differ_and_vmap_equals_separate_calls(tiny_runs):
         np.testing.assert_allclose(losses_v[i], losses, rtol=1e-4)  # NaNs in the same places
 
 
+def test_train_together_gives_each_dimension_what_train_gives_alone():
+    """One data stream for c = 2 and 3 (what a phi_features job runs): each model, head and
+    loss curve equals `train` of that c alone, bit for bit."""
+    key, s = jax.random.key(3), TINY._replace(iterations=14, fill_iterations=8)
+    together = jax.jit(fl.train_together, static_argnums=(1, 2))(key, s, (2, 3))
+    for dim, out in zip((2, 3), together, strict=True):
+        alone = _jit_train()(key, s._replace(dim=dim))
+        assert np.asarray(out[1]).shape == (dim, 4)
+        for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(alone), strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert np.isfinite(np.asarray(together[0][2])[-1])  # it trained
+
+
 # --------------------------------------------------------------------------
 # 10. heldout_regression_error.
 # --------------------------------------------------------------------------

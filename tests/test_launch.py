@@ -384,6 +384,21 @@ BAD_INPUT = [
     ("eval_not_a_divisor", ["--config.train.eval_every_episodes=7"], ["eval_every_episodes", "7"]),
     ("bad_config_argument", [f"--config={ROOT}/configs/dqn_w3.py:quik"], ["quik"]),
     ("missing_config_file", [f"--config={ROOT}/configs/nothere.py"], ["configs/nothere.py"]),
+    (
+        "phi_features_bad_dims",
+        [f"--config={ROOT}/configs/phi_features.py:dims=25"],
+        ["dims", "25", "2, 3, 4"],
+    ),
+    (
+        "phi_features_repeated_dims",
+        [f"--config={ROOT}/configs/phi_features.py", "--config.phi_learning.dims=(2,2)"],
+        ["phi_learning.dims", "(2, 2)"],
+    ),
+    (
+        "phi_learning_missing_model",
+        [f"--config={ROOT}/configs/phi_learning.py", "--config.phi_learning.model=nowhere"],
+        ["phi_learning.model", "nowhere", "not found"],
+    ),
     ("missing_workdir", ["--no-workdir"], ["--workdir"]),
     ("missing_config", ["--no-config"], ["--config"]),
     (

@@ -4,6 +4,7 @@ import json
 
 import jax
 import numpy as np
+import pytest
 from compiles import Compiles
 
 from configs import phi_learning as phi_config
@@ -79,7 +80,27 @@ def test_feature_stage_compiles_its_two_programs_once(tmp_path):
     c.num_devices = 2
     with Compiles() as compiles:
         phi_learning.train_features(c, str(tmp_path))
-    assert compiles.names.count("jit(<lambda>)") == 2, compiles.names
+    assert compiles.names.count("jit(<lambda>)") == 1, compiles.names  # the regression
+    assert compiles.names.count("jit(heldout_error)") == 1, compiles.names
+
+
+def test_a_job_given_a_trained_model_uses_it(tmp_path):
+    """`phi_learning.model` (a phi_features job's model): stage 1 trains nothing, and the
+    SF stage learns over that model; a model of another dimension is refused."""
+    c = tiny(2)
+    c.phi_learning.dims = (2, 3)
+    trained = phi_learning.run_features(c, str(tmp_path / "features"))
+    assert set(trained) == {"phi_2", "phi_3"} and trained["phi_3"]["dim"] == 3
+    c.phi_learning.model = str(tmp_path / "features" / "phi_2")
+    with Compiles() as compiles:
+        info = phi_learning.train_features(c, str(tmp_path / "job"))
+    assert compiles.count == 0 and info == trained["phi_2"]
+    assert not (tmp_path / "job" / "phi_model").exists()
+    sf, regress = phi_learning.stage_configs(c, str(tmp_path / "job"))
+    assert sf.sf.features == regress.regress_w.features == c.phi_learning.model
+    c.phi_learning.model = str(tmp_path / "features" / "phi_3")
+    with pytest.raises(ValueError, match="phi_learning.model=.* allowed a model of dimension 2"):
+        phi_learning.train_features(c, str(tmp_path / "job"))
 
 
 def test_feature_regression_sharded_has_no_collective():

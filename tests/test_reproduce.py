@@ -55,7 +55,7 @@ def test_only_runs_whose_final_score_the_report_reads_evaluate_at_the_end(scale)
     final = {
         j.name: next(o for o in j.overrides if o.startswith("train.final_eval_episodes="))
         for j in reproduce.plan(scale)
-        if not j.name.startswith("gpi")
+        if not j.name.startswith(("gpi", "phi_features"))  # no training runs
     }
     skipped = {name for name, o in final.items() if o.endswith("=0")}
     assert skipped == {"sf_34", "sf_5", "phi_2", "phi_3", "phi_4"}
