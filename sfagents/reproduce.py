@@ -644,7 +644,8 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
             "",
             "GPE + GPI with w regressed online on w3's reward, evaluated after each training "
             "episode: with the true phi over Pi12 (the first 30 episodes of `regress_w`), and "
-            "with phi_tilde of dimension 2, 3, 4 learned by multitask regression, its SFs "
+            "with phi_tilde of dimension 2, 3, 4 learned by multitask regression (the three "
+            "on one stream of data, `phi_features`, each as it would learn alone), its SFs "
             "learned for eye(c) "
             "(`phi_2`, `phi_3`, `phi_4`). The paper shows the learned features reaching the "
             "true features' level within these episodes (SPEC 4.2 gives no number).",
