@@ -1,5 +1,5 @@
-"""Counting XLA compilations in a test (`jax.monitoring`'s backend-compile events; loads from
-the persistent cache are not compilations)."""
+"""Counting the programs a test makes ready to run (`jax.monitoring`'s backend-compile events,
+which fire for a compilation and for a load from the persistent compilation cache alike)."""
 
 import jax
 
