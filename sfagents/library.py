@@ -183,8 +183,11 @@ def _evaluation_program(nets, env, num_episodes, env_reward, tasks_bytes, tasks_
         # The tasks share the seed's parameters: one batch of K x N episodes (plain matmuls).
         return jax.vmap(gpi_return)(tasks, jax.random.split(key, tasks.shape[0]))
 
-    # Seeds one after another (their parameters differ; a vmap would batch the matmuls).
-    return jax.jit(lambda params, keys: jax.lax.map(lambda a: one_seed(*a), (params, keys)))
+    def gpi_returns(params, keys):
+        # Seeds one after another (their parameters differ; a vmap would batch the matmuls).
+        return jax.lax.map(lambda a: one_seed(*a), (params, keys))
+
+    return jax.jit(gpi_returns)
 
 
 def select(library: Library, indices) -> Library:

@@ -253,10 +253,10 @@ class Trainer:
         per_seed = parallel.per_seed(self.mesh)
         return parallel.put(self.slots.seed, per_seed), parallel.put(self.slots.index, per_seed)
 
-    def precompile(self) -> None:
+    def precompile(self, extra: list[tuple[Callable, tuple]] = ()) -> None:
         """Compiles the run's programs (init, chunk, and the final evaluation unless
-        `final_eval_episodes` is 0) side by side, one thread each, before the first is
-        needed; later calls find them compiled.
+        `final_eval_episodes` is 0), then `extra` (jitted function, arguments) pairs, side
+        by side, one thread each, before the first is needed; later calls find them compiled.
 
         Otherwise a run compiles them one after the other as it first calls them, each on
         one core (`compilation.side_by_side`). The programs are the same, so are the numbers.
@@ -266,7 +266,7 @@ class Trainer:
         programs = [(self._chunk, (state, self._hypers)), (self._init, args)]
         if self.settings.final_eval_episodes > 0:
             programs.append((self._final, (state.seeds.learner.params, *self._final_args())))
-        compilation.side_by_side(programs)
+        compilation.side_by_side(programs + list(extra))
 
     # -- the chunk -------------------------------------------------------------------------
     def _seed_chunk(self, seed: SeedState, env_steps: jax.Array, hypers: dict):
@@ -406,7 +406,7 @@ def run_outputs(
     start = time.time()
     writer = jax.process_index() == 0
     ckpt = checkpointing.Checkpointer(checkpoint_dir, keep=s.checkpoint_keep)
-    trainer.precompile()
+    trainer.precompile(_export_programs(outputs))
     state = trainer.init()
     restored = ckpt.restore_latest(state)
     if restored is not None:
@@ -484,6 +484,11 @@ def _exports(outputs: list[Output]) -> bool:
     return any(out.settings.agent in EXPORTS for out in outputs)
 
 
+def _export_programs(outputs: list[Output]) -> list[tuple[Callable, tuple]]:
+    programs = [EXPORT_PROGRAMS.get(out.settings.agent) for out in outputs]
+    return [p for f, out in zip(programs, outputs, strict=True) if f for p in f(out.settings)]
+
+
 def _results(out: Output, final_returns: np.ndarray | None) -> dict:
     """results.json of one output from its metric rows and its final returns [num_seeds]
     (None without a final evaluation: `final_eval` is then null)."""
@@ -525,14 +530,20 @@ def export_sf_library(s: Settings, params: PyTree, workdir: str) -> None:
 FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
 
 
-def export_fixed_w(s: Settings, params: PyTree, workdir: str) -> None:
-    """An omega run's baselines: GPI with each fixed w of FIXED_W on the run's task, scored
-    by the task's reward (100 episodes per library seed), as `workdir/fixed_w.json`."""
-    del params  # the baselines need only the library
+def fixed_w_evaluation(s: Settings) -> tuple[Callable, tuple]:
+    """The program of an omega run's baselines and its arguments (`library.evaluation`): GPI
+    with each fixed w of FIXED_W on the run's task, scored by the task's reward, 100
+    episodes per library seed."""
     lib = library.load(s.omega_library)
     key = jax.random.fold_in(jax.random.key(s.seed), 7)
-    returns = library.evaluate(lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True)
-    per_seed = returns.mean(axis=-1)  # [S_lib, K]
+    return library.evaluation(lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True)
+
+
+def export_fixed_w(s: Settings, params: PyTree, workdir: str) -> None:
+    """An omega run's baselines (`fixed_w_evaluation`), as `workdir/fixed_w.json`."""
+    del params  # the baselines need only the library
+    run, args = fixed_w_evaluation(s)
+    per_seed = np.asarray(run(*args)).mean(axis=-1)  # [S_lib, K]
     out = {
         ",".join(f"{x:g}" for x in w): metrics.mean_sem(per_seed[:, k])
         for k, w in enumerate(FIXED_W)
@@ -543,6 +554,10 @@ def export_fixed_w(s: Settings, params: PyTree, workdir: str) -> None:
 # Agent name -> what a finished run leaves behind besides results.json, from its settings,
 # its final parameters (host arrays, leading [S]) and its directory.
 EXPORTS = {"sf": export_sf_library, "omega": export_fixed_w}
+# Agent name -> the programs its export runs, from the run's settings, as (jitted function,
+# arguments) pairs: the run compiles them with its own (`Trainer.precompile`), where a core
+# is free, instead of after its training, when none of its work is left to overlap them.
+EXPORT_PROGRAMS = {"omega": lambda s: [fixed_w_evaluation(s)]}
 
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)

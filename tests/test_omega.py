@@ -12,10 +12,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiles import Compiles
 from launcher import launch
 from spec_reference import nonzero_inputs
 
-from sfagents import actor, gpi, learner, networks
+from configs import omega as omega_config
+from sfagents import actor, compilation, config, gpi, learner, networks, train
 from sfagents.agents import dqn, omega
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import EnvParams
@@ -491,3 +493,34 @@ def test_missing_library_is_refused(tmp_path):
         f"--workdir={tmp_path / 'out'}",
     )
     assert_one_line_exit_2(out, tmp_path / "out", "not found", "nowhere")
+
+
+class _Precompiled(Exception):
+    pass
+
+
+def test_fixed_w_baselines_compile_with_the_run_and_not_after(sf_library, tmp_path, monkeypatch):
+    """The baselines' program is among the run's precompiled ones (`train.run_outputs` hands
+    it to `Trainer.precompile`), and the export then compiles nothing and writes them."""
+    c = omega_config.get_config(f"quick,library={sf_library}")
+    c.num_seeds, c.actor.num_envs, c.train.eval_episodes = 2, 2, 2
+    s = config.validate(c, tuple(train.AGENTS))
+    handed = []
+
+    def precompile(self, extra=()):
+        handed.extend(extra)
+        raise _Precompiled
+
+    monkeypatch.setattr(train.Trainer, "precompile", precompile)
+    with pytest.raises(_Precompiled):
+        train.run_outputs(
+            train.Trainer(s), [train.Output(s, str(tmp_path))], str(tmp_path / "checkpoints")
+        )
+    assert len(handed) == 1
+    with Compiles() as before:
+        compilation.side_by_side(handed)
+    assert "jit(gpi_returns)" in before.names
+    with Compiles() as after:
+        train.export_fixed_w(s, None, str(tmp_path))
+    assert after.count == 0, after.names
+    assert set(json.loads((tmp_path / "fixed_w.json").read_text())) == {"1,1", "1,0", "1,-1"}
