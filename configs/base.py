@@ -42,7 +42,9 @@ def get_config() -> ml_collections.ConfigDict:
 
     c.phi_learning = ml_collections.ConfigDict()
     c.phi_learning.dim = 2  # job "phi_learning": c, the learned feature dimension
-    c.phi_learning.model = ""  # "" trains the job's own phi_tilde; else a trained model of dim c
+    # "" trains the job's own phi_tilde; else a model trained as this config says (dim c,
+    # widths, seeds, iterations: checked), e.g. by configs/phi_features.py
+    c.phi_learning.model = ""
     c.phi_learning.dims = (2, 3, 4)  # job "phi_features": the dimensions trained together
     c.phi_learning.iterations = 2000  # feature-regression iterations (SPEC section 2)
     c.phi_learning.fill_iterations = 500  # iterations that add data to the buffer

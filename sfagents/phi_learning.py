@@ -63,7 +63,8 @@ def stage_configs(c, workdir: str):
 
 def train_features(c, workdir: str) -> dict:
     """Stage 1: returns the metadata of the job's model, which it trains into `phi_model/`
-    unless that exists or `phi_learning.model` names one (then of dimension `dim`)."""
+    unless that exists or `phi_learning.model` names one. A named model must be the one the
+    job's config describes (`model_settings`): its dimension, widths, seeds and iterations."""
     path = model_path(c, workdir)
     if c.phi_learning.model:
         field = f"config.phi_learning.model={c.phi_learning.model!r} is invalid"
@@ -71,12 +72,25 @@ def train_features(c, workdir: str) -> dict:
             info = feature_learning.read_metadata(path)
         except ValueError as error:
             raise ValueError(f"{field}: {error}") from None
-        if info["dim"] != c.phi_learning.dim:
-            raise ValueError(
-                f"{field}: allowed a model of dimension {c.phi_learning.dim} (it has {info['dim']})"
-            )
+        for name, want in model_settings(c, c.phi_learning.dim).items():
+            if info.get(name) != want:
+                raise ValueError(
+                    f"{field}: allowed a model with {name} {want} (it has {info.get(name)})"
+                )
         return info
     return train_models(c, (c.phi_learning.dim,), [path])[0]
+
+
+def model_settings(c, dim: int) -> dict:
+    """What a feature model of dimension `dim` trained under config `c` records of its
+    training (metadata.json), as JSON values."""
+    return {
+        "dim": dim,
+        "hidden": list(c.network.hidden),
+        "seeds": list(range(c.seed, c.seed + c.num_seeds)),
+        "iterations": c.phi_learning.iterations,
+        "fill_iterations": c.phi_learning.fill_iterations,
+    }
 
 
 def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
@@ -114,7 +128,7 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
                 "final_train_loss": metrics.mean_sem(np.asarray(losses)[:, -1]),
                 "heldout_w3_mse": metrics.mean_sem(np.asarray(errors["mse"])),
                 "heldout_w3_unexplained": metrics.mean_sem(np.asarray(errors["unexplained"])),
-                "seeds": list(range(c.seed, c.seed + c.num_seeds)),
+                **model_settings(c, dim),
             }
             path = paths[dims.index(dim)]
             feature_learning.save_model(path, params, dim, s.hidden, info)

@@ -216,8 +216,8 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
             f"phi_learning.iterations={b.phi_iterations}",
             f"phi_learning.fill_iterations={max(1, b.phi_iterations // 4)}",
         ]
-    phi = [  # their models come from phi_features (`model`), so no regression settings
-        f"num_seeds={b.seeds}",
+    phi = [  # their models come from phi_features (`model`), which they check against these
+        *features,
         *_final_eval(b, read=False),
         f"phi_learning.regress_episodes={b.fig5b_episodes}",
         f"phi_learning.regress_eval_episodes={b.regress_eval_episodes}",

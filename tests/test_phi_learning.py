@@ -1,5 +1,6 @@
 """The learned-features pipeline (paper Fig. 5B) end to end at a tiny scale, in process."""
 
+import copy
 import json
 
 import jax
@@ -86,7 +87,8 @@ def test_feature_stage_compiles_its_two_programs_once(tmp_path):
 
 def test_a_job_given_a_trained_model_uses_it(tmp_path):
     """`phi_learning.model` (a phi_features job's model): stage 1 trains nothing, and the
-    SF stage learns over that model; a model of another dimension is refused."""
+    SF stage learns over that model; a model the job's config does not describe (another
+    dimension, other seeds, other iterations) is refused."""
     c = tiny(2)
     c.phi_learning.dims = (2, 3)
     trained = phi_learning.run_features(c, str(tmp_path / "features"))
@@ -99,8 +101,22 @@ def test_a_job_given_a_trained_model_uses_it(tmp_path):
     sf, regress = phi_learning.stage_configs(c, str(tmp_path / "job"))
     assert sf.sf.features == regress.regress_w.features == c.phi_learning.model
     c.phi_learning.model = str(tmp_path / "features" / "phi_3")
-    with pytest.raises(ValueError, match="phi_learning.model=.* allowed a model of dimension 2"):
+    refused = r"phi_learning.model=.* allowed a model with dim 2 \(it has 3\)"
+    with pytest.raises(ValueError, match=refused):
         phi_learning.train_features(c, str(tmp_path / "job"))
+    c.phi_learning.model = str(tmp_path / "features" / "phi_2")
+    for field, value, words in [
+        ("num_seeds", 3, r"seeds \[0, 1, 2\] \(it has \[0, 1\]\)"),
+        ("seed", 5, r"seeds \[5, 6\]"),
+    ]:
+        other = copy.deepcopy(c)
+        setattr(other, field, value)
+        with pytest.raises(ValueError, match=words):
+            phi_learning.train_features(other, str(tmp_path / "job"))
+    other = copy.deepcopy(c)
+    other.phi_learning.iterations += 1
+    with pytest.raises(ValueError, match=f"iterations {other.phi_learning.iterations} \\(it has"):
+        phi_learning.train_features(other, str(tmp_path / "job"))
 
 
 def test_feature_regression_sharded_has_no_collective():

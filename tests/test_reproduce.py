@@ -63,6 +63,16 @@ def test_only_runs_whose_final_score_the_report_reads_evaluate_at_the_end(scale)
     assert {final[n] for n in final.keys() - skipped} == {f"train.final_eval_episodes={episodes}"}
 
 
+@pytest.mark.parametrize("scale", list(reproduce.SCALES))
+def test_feature_jobs_describe_the_model_they_are_given(scale):
+    """Each phi_c job's config has the seeds and regression settings of the phi_features job
+    whose model it takes (the job checks the model against them)."""
+    jobs = {j.name: j for j in reproduce.plan(scale)}
+    features = set(jobs["phi_features"].overrides)
+    for c in (2, 3, 4):
+        assert features <= set(jobs[f"phi_{c}"].overrides), (scale, c)
+
+
 def test_plan_gives_each_run_its_scales_xla_flags():
     o0 = "--xla_backend_optimization_level=0"
     flags = lambda scale: {j.name: j.xla_flags for j in reproduce.plan(scale)}  # noqa: E731
