@@ -130,7 +130,8 @@ def main(argv):
         )
     try:
         settings = config_lib.validate(config, tuple(train.AGENTS))
-        parallel.seed_mesh(settings.num_seeds, settings.num_devices)
+        mesh = parallel.seed_mesh(settings.num_seeds, settings.num_devices)
+        train.check_seed_groups(settings.seed_groups, settings.num_seeds, mesh.size)
         train.AGENTS[settings.agent](settings)  # e.g. omega loads its SF library here
     except (config_lib.ConfigError, ValueError) as error:
         fail(str(error))

@@ -85,6 +85,7 @@ class Settings:
     eval_episodes: int
     final_eval_episodes: int
     final_eval_unoptimised: bool
+    seed_groups: int
     checkpoint_every_evals: int
     checkpoint_keep: int
 
@@ -227,6 +228,7 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         eval_episodes=_int(c, "train.eval_episodes", 1),
         final_eval_episodes=_int(c, "train.final_eval_episodes", 0),
         final_eval_unoptimised=bool(c.train.final_eval_unoptimised),
+        seed_groups=_int(c, "train.seed_groups", 1),
         checkpoint_every_evals=_int(c, "checkpoint.every_evals", 1),
         checkpoint_keep=_int(c, "checkpoint.keep", 1),
     )

@@ -179,6 +179,46 @@ def ema_update(ema: jax.Array, returns: jax.Array, decay: float = EMA_DECAY) -> 
     return decay ** returns.shape[0] * ema + jnp.sum(weights * returns)
 
 
+def check_seed_groups(groups: int, num_seeds: int, num_devices: int) -> None:
+    """ValueError unless 1 <= `train.seed_groups` <= the seeds of one device."""
+    local = num_seeds // num_devices
+    if not 1 <= groups <= local:
+        raise ValueError(
+            f"config.train.seed_groups={groups} is invalid: allowed 1 to {local} "
+            f"(the seeds of one device: {num_seeds} on {num_devices})"
+        )
+
+
+def in_groups(fn: Callable, args: PyTree, num_devices: int, groups: int) -> PyTree:
+    """fn(*args) for arrays whose leading axis [S] is split over `num_devices` devices, with
+    each device's S / num_devices entries taken in `groups` near-equal groups, one group
+    after the other (an optimization barrier orders them); the results in the same order.
+
+    Per seed the same computation as fn over all of them, on less state at a time.
+    """
+    if groups == 1:
+        return fn(*args)
+    (size,) = {x.shape[0] for x in jax.tree.leaves(args)}
+    local = size // num_devices
+    bounds = np.cumsum([0] + [local // groups + (i < local % groups) for i in range(groups)])
+
+    def part(x, a, b):  # [S, ...] -> each device's entries a..b-1: [D * (b - a), ...]
+        return x.reshape(num_devices, local, *x.shape[1:])[:, a:b].reshape(-1, *x.shape[1:])
+
+    outs = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        group = jax.tree.map(lambda x, a=a, b=b: part(x, a, b), args)
+        if outs:  # this group starts when the one before it is done
+            outs[-1], group = jax.lax.optimization_barrier((outs[-1], group))
+        outs.append(fn(*group))
+
+    def join(*xs):
+        parts = [x.reshape(num_devices, -1, *x.shape[1:]) for x in xs]
+        return jnp.concatenate(parts, axis=1).reshape(size, *xs[0].shape[1:])
+
+    return jax.tree.map(join, *outs)
+
+
 class Trainer:
     """The jitted pieces of a run, built once from its settings."""
 
@@ -190,6 +230,7 @@ class Trainer:
         self.num_slots = len(self.slots.seed)
         self.agent = AGENTS[s.agent](s)
         self.mesh = mesh or parallel.seed_mesh(self.num_slots, s.num_devices)
+        check_seed_groups(s.seed_groups, self.num_slots, self.mesh.size)
         self.num_traces = 0
         self._chunk = jax.jit(self._chunk_fn, donate_argnums=0)
         per_seed = parallel.per_seed(self.mesh)
@@ -338,8 +379,13 @@ class Trainer:
 
     def _chunk_fn(self, state: TrainState, hypers: dict):
         self.num_traces += 1  # runs at trace time only: counts compilations
-        seeds, row = jax.vmap(self._seed_chunk, in_axes=(0, None, 0))(
-            state.seeds, state.env_steps, hypers
+        seeds, row = in_groups(
+            lambda seeds, hypers: jax.vmap(self._seed_chunk, in_axes=(0, None, 0))(
+                seeds, state.env_steps, hypers
+            ),
+            (state.seeds, hypers),
+            self.mesh.size,
+            self.settings.seed_groups,
         )
         s = self.settings
         ticks = s.unroll_length * s.updates_per_eval

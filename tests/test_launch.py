@@ -406,6 +406,11 @@ BAD_INPUT = [
         ["--config.num_seeds=3", "--config.num_devices=2"],
         ["num_devices", "2"],
     ),
+    (
+        "seed_groups_above_a_devices_seeds",
+        ["--config.num_seeds=2", "--config.num_devices=2", "--config.train.seed_groups=2"],
+        ["train.seed_groups", "2", "allowed 1 to 1"],
+    ),
 ]
 BAD_IDS = [case.values[0] if hasattr(case, "values") else case[0] for case in BAD_INPUT]
 

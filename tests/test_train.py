@@ -220,3 +220,22 @@ def test_run_without_final_evaluation_compiles_and_runs_none(tmp_path):
     ]
     assert strip(rows_none) == strip(rows_final)
     assert none["final_eval_return"] == final["final_eval_return"]
+
+
+def test_seeds_trained_in_groups_match_the_seeds_trained_together():
+    """`train.seed_groups`: each device's seeds in groups one after the other give each seed
+    what training them all together gives (up to the last bits of XLA's batched products),
+    in the same slots; a number of groups above a device's seeds is refused."""
+    mesh = parallel.seed_mesh(6, 2)  # 3 seeds a device: groups of 2 and 1
+    out = {}
+    for groups in (1, 2):
+        s = settings(num_seeds=6, **{"train.seed_groups": groups})
+        trainer = train.Trainer(s, mesh=mesh)
+        state, rows = run_chunks(trainer, trainer.init(), 2)
+        out[groups] = jax.tree.map(np.asarray, (state.seeds.learner.params, rows))
+    for a, b in zip(jax.tree.leaves(out[1]), jax.tree.leaves(out[2]), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+    kernel = max(jax.tree.leaves(out[1][0]), key=np.size)
+    assert not np.allclose(kernel[0], kernel[1])  # six different seeds, each in its slot
+    with pytest.raises(ValueError, match=r"train.seed_groups=4 is invalid: allowed 1 to 3"):
+        train.Trainer(settings(num_seeds=6, **{"train.seed_groups": 4}), mesh=mesh)
