@@ -531,8 +531,11 @@ def _exports(outputs: list[Output]) -> bool:
 
 
 def _export_programs(outputs: list[Output]) -> list[tuple[Callable, tuple]]:
-    programs = [EXPORT_PROGRAMS.get(out.settings.agent) for out in outputs]
-    return [p for f, out in zip(programs, outputs, strict=True) if f for p in f(out.settings)]
+    return [
+        program
+        for out in outputs
+        for program in EXPORT_PROGRAMS.get(out.settings.agent, lambda _: [])(out.settings)
+    ]
 
 
 def _results(out: Output, final_returns: np.ndarray | None) -> dict:
