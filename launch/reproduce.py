@@ -70,7 +70,7 @@ def main(argv):
     wanted = tuple(f.strip().lower() for f in _FIGURES.value.split(",") if f.strip())
     runs = os.path.abspath(os.path.join(workdir, "runs"))
     try:
-        plan = reproduce.plan(_SCALE.value, wanted, runs, devices)
+        plan = reproduce.plan(_SCALE.value, wanted, runs)
     except reproduce.ReproduceError as error:
         fail(str(error))
     _check_scale(workdir, _SCALE.value)

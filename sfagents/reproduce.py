@@ -97,12 +97,6 @@ class Budget:
     # The final evaluations compiled unoptimised (`train.final_eval_unoptimised`): about 1 s
     # less compilation a run and 3x the run time, which pays where runs are short.
     final_eval_unoptimised: bool = True
-    # phi_4's SF stage trains at most this many seeds of a device at a time (0: all at once),
-    # in `train.seed_groups` one after the other: its state (four torsos and Adam's moments,
-    # about 1.6 MB a seed) then sits better in the cache. Its chunk cost per 10 seeds 6.63
-    # and 6.25 s with 5 seeds a device, 5.43 and 5.65 s with 3 (BENCHMARKS.md); phi_2's and
-    # phi_3's smaller states gain less than a second scan body costs to compile.
-    phi_4_seeds_at_once: int = 0
 
 
 SCALES = {
@@ -121,7 +115,6 @@ SCALES = {
         side_by_side=False,
         xla_flags="",
         final_eval_unoptimised=False,
-        phi_4_seeds_at_once=3,
     ),
     "quick": Budget(
         seeds=4,
@@ -201,17 +194,10 @@ def _training(
     return out
 
 
-def seeds_per_device(seeds: int, devices: int) -> int:
-    """A run's seeds on each device when it is given `devices` CPU devices: its mesh takes
-    the most of them that divide the seeds (`parallel.seed_mesh`)."""
-    return seeds // max(n for n in range(1, max(1, devices) + 1) if seeds % n == 0)
-
-
-def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs", devices: int = 1) -> list[Job]:
+def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs") -> list[Job]:
     """The jobs the figures need at `scale`, in an order that respects `needs`.
 
-    `runs` is where the run directories go (libraries are named by path) and `devices`
-    the CPU devices each run gets (they set phi_4's `train.seed_groups`).
+    `runs` is where the run directories go (libraries are named by path).
     """
     if scale not in SCALES:
         raise ReproduceError(f"--scale={scale!r} is invalid: allowed {list(SCALES)}")
@@ -239,10 +225,6 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs", devices: int = 
     model = lambda c: f"phi_learning.model={os.path.join(runs, 'phi_features', f'phi_{c}')}"  # noqa: E731
     if b.phi_sf_episodes is not None:
         phi.append(f"phi_learning.sf_episodes={b.phi_sf_episodes}")
-    groups = []  # phi_4's, when a device has more seeds than it trains at once
-    local = seeds_per_device(b.seeds, devices)
-    if b.phi_4_seeds_at_once and local > b.phi_4_seeds_at_once:
-        groups.append(f"train.seed_groups={math.ceil(local / b.phi_4_seeds_at_once)}")
     # sf_12's final score is Fig. 5A's GPI line; Fig. 6 evaluates the libraries itself.
     sf = lambda n, read: _training(b, b.sf_episodes, max(20_000, 10_000 * n), read)  # noqa: E731
     eval_flags = " ".join(f for f in (b.xla_flags, b.eval_xla_flags) if f)
@@ -274,7 +256,7 @@ def plan(scale: str, figures_wanted=FIGURES, runs: str = "runs", devices: int = 
             Job(
                 f"phi_{c}",
                 f"phi_learning.py:dim={c}",
-                (*phi, model(c), *(groups if c == 4 else ())),
+                (*phi, model(c)),
                 ("phi_features",),
                 ("5b",),
             )

@@ -73,17 +73,6 @@ def test_feature_jobs_describe_the_model_they_are_given(scale):
         assert features <= set(jobs[f"phi_{c}"].overrides), (scale, c)
 
 
-@pytest.mark.parametrize("devices,groups", [(1, 4), (2, 2), (4, 2), (5, None), (10, None)])
-def test_full_scale_trains_phi_4_three_seeds_of_a_device_at_a_time(devices, groups):
-    """phi_4's SF stage takes a device's seeds in groups of at most 3; no other run groups."""
-    jobs = reproduce.plan("full", devices=devices)
-    given = {j.name: o.split("=")[1] for j in jobs for o in j.overrides if "seed_groups" in o}
-    assert given == ({"phi_4": str(groups)} if groups else {})
-    assert not any(
-        "seed_groups" in o for j in reproduce.plan("quick", devices=1) for o in j.overrides
-    )
-
-
 def test_plan_gives_each_run_its_scales_xla_flags():
     o0 = "--xla_backend_optimization_level=0"
     flags = lambda scale: {j.name: j.xla_flags for j in reproduce.plan(scale)}  # noqa: E731
