@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from sfagents import learner as learner_lib
 from sfagents import networks
 from sfagents.envs import scavenger, wrappers
 from sfagents.envs.scavenger import EnvParams
@@ -79,7 +80,7 @@ class Learner(NamedTuple):
 def init_learner(net, key, obs_shape, dim: int, num_tasks: int, learning_rate: float) -> Learner:
     params = net.init(key, jnp.zeros(obs_shape))
     head = jnp.zeros((dim, num_tasks))
-    return Learner(params, head, optax.adam(learning_rate).init((params, head)))
+    return Learner(params, head, learner_lib.adam(learning_rate).init((params, head)))
 
 
 def regression_loss(net, params, head, obs, action, targets, cut: bool = False) -> jax.Array:
@@ -91,7 +92,7 @@ def multitask_step(
     net, learner: Learner, obs, action, targets, learning_rate: float, cut: bool = False
 ) -> tuple:
     """One Adam step on (params, W), then W's columns back to unit norm. Returns (learner, loss)."""
-    opt = optax.adam(learning_rate)
+    opt = learner_lib.adam(learning_rate)
     loss, grads = jax.value_and_grad(
         lambda pw: regression_loss(net, pw[0], pw[1], obs, action, targets, cut)
     )((learner.params, learner.head))

@@ -58,10 +58,50 @@ def _labels(params):
     return jax.tree.map(lambda _: "train", params)
 
 
+def adam(
+    learning_rate: float, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8
+) -> optax.GradientTransformation:
+    """Adam (Kingma and Ba 2015, Algorithm 1) in the form their section 2 gives for speed:
+
+      m_t = b1 m_{t-1} + (1 - b1) g_t,   v_t = b2 v_{t-1} + (1 - b2) g_t^2,
+      update = -lr sqrt(1 - b2^t) / (1 - b1^t) * m_t / (sqrt(v_t) + eps sqrt(1 - b2^t)),
+
+    which equals -lr m_hat / (sqrt(v_hat) + eps) with m_hat = m_t / (1 - b1^t) and
+    v_hat = v_t / (1 - b2^t) in exact arithmetic, eps included. Per parameter it takes one
+    square root and one division, against two divisions and a root for optax.adam (XLA
+    folds one of its three): the update is bound by those on the CPU, and Adam was a third
+    of an SF step (BENCHMARKS.md). The moments are optax's to the bit (the same
+    expressions); the update differs from optax.adam's in the last bits.
+
+    The state is optax.adam's, (ScaleByAdamState(count, mu, nu), EmptyState()), so
+    checkpoints hold the same tree.
+    """
+
+    def init(params):
+        zeros = lambda: jax.tree.map(jnp.zeros_like, params)  # noqa: E731
+        count = jnp.zeros([], jnp.int32)
+        return optax.ScaleByAdamState(count=count, mu=zeros(), nu=zeros()), optax.EmptyState()
+
+    def update(grads, state, params=None):
+        del params
+        adam_state, empty = state
+        mu = jax.tree.map(lambda g, m: (1 - b1) * g + b1 * m, grads, adam_state.mu)
+        nu = jax.tree.map(lambda g, v: (1 - b2) * (g * g) + b2 * v, grads, adam_state.nu)
+        count = optax.safe_increment(adam_state.count)
+        t = count.astype(jnp.float32)
+        root = jnp.sqrt(1 - b2**t)
+        step = -learning_rate * root / (1 - b1**t)
+        eps_hat = eps * root
+        updates = jax.tree.map(lambda m, v: step * (m / (jnp.sqrt(v) + eps_hat)), mu, nu)
+        return updates, (optax.ScaleByAdamState(count=count, mu=mu, nu=nu), empty)
+
+    return optax.GradientTransformation(init, update)
+
+
 def optimizer(cfg: LearnerConfig) -> optax.GradientTransformation:
-    """Adam (SPEC section 2) on every parameter except a top-level "frozen" entry."""
-    adam = optax.adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2, eps=cfg.adam_eps)
-    return optax.multi_transform({"train": adam, FROZEN: optax.set_to_zero()}, _labels)
+    """Adam (SPEC section 2, `adam`) on every parameter except a top-level "frozen" entry."""
+    trained = adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2, eps=cfg.adam_eps)
+    return optax.multi_transform({"train": trained, FROZEN: optax.set_to_zero()}, _labels)
 
 
 def init(

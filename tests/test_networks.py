@@ -11,7 +11,7 @@ import optax
 import pytest
 from spec_reference import nonzero_inputs
 
-from sfagents import networks
+from sfagents import learner, networks
 from sfagents.envs import scavenger
 
 ENV = scavenger.EnvParams()
@@ -46,7 +46,7 @@ def test_mlp_trains_like_the_reference_on_all_484_inputs():
     assert p_ours["params"]["Dense_0"]["kernel"].shape == (361, 64) and len(left_out) == 123
     np.testing.assert_array_equal(p_ours["params"]["Dense_0"]["kernel"], k0[rows])
 
-    opt = optax.adam(3e-3)
+    opt = learner.adam(3e-3)
 
     def train(net, params, key):
         state = opt.init(params)

@@ -6,6 +6,7 @@ import numpy as np
 import optax
 import pytest
 
+from sfagents import learner
 from sfagents import task_inference as ti
 
 
@@ -55,7 +56,7 @@ def test_online_estimator_recovers_w_within_tolerance():
     w_true = jnp.array([1.0, -1.0])
     w = ti.init_online(jax.random.key(0), 2)
     assert np.abs(np.asarray(w)).max() < 0.5  # N(0, 0.1^2)
-    opt = optax.adam(3e-2)
+    opt = learner.adam(3e-2)
 
     def step(carry, key):
         w, state = carry
