@@ -88,9 +88,11 @@ def get_config() -> ml_collections.ConfigDict:
     # 3x slower to run (the same returns); for short runs, whose time is mostly compilation.
     c.train.final_eval_unoptimised = False
     # Each device trains its seeds in this many groups, one group after the other: less
-    # state in the cache at once, which speeds up large networks (phi_4's SF chunk by about
-    # 13%, for 5 s more compilation); it changes the numbers in the last bits (XLA rounds a
-    # batch of 3 seeds otherwise than one of 5). 1: all of a device's seeds together.
+    # state in the cache at once, which can speed up large networks (phi_4's SF chunk by
+    # about 13% on a 2-core AMD EPYC with a 32 MB L3, for 5 s more compilation; 9% slower
+    # on a 2-core Intel Xeon with 2 MB of L2 a core); it changes the numbers in the last
+    # bits (XLA rounds a batch of 3 seeds otherwise than one of 5). 1: all of a device's
+    # seeds together.
     c.train.seed_groups = 1
 
     c.checkpoint = ml_collections.ConfigDict()

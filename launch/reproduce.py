@@ -50,6 +50,19 @@ def _check_scale(workdir: str, scale: str) -> None:
             )
 
 
+def cpu_name() -> str:
+    """The processor's model name (/proc/cpuinfo on Linux): float results can differ in
+    the last bits between processors (XLA compiles for the host's), so results say which."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def _interrupt(signum, _frame):
     raise KeyboardInterrupt(signum)
 
@@ -110,6 +123,8 @@ def main(argv):
         "figures": list(wanted),
         "wall_s": round(time.time() - start, 2),
         "machine": f"{platform.machine()}, {cores} cores, {platform.system()}",
+        "cpu": cpu_name(),
+        "cores": cores,
         "python": platform.python_version(),
     }
     metrics.write_json(os.path.join(workdir, "results.json"), results)

@@ -598,7 +598,13 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
         wall = f"{t['wall_s']:.1f}" if t.get("status") == "ran" else "reused"
         lines.append(f"| {j.name} | `{j.config}` | `{' '.join(j.overrides)}` | {wall} |")
     ran = sum(t["wall_s"] for t in timings.values() if t.get("status") == "ran")
-    lines += ["", f"Sum of the job wall times: {ran:.1f} s (side by side at some scales).", ""]
+    meta = results.get("meta", {})
+    where = f" on {meta['cpu']} ({meta['cores']} cores)" if meta.get("cpu") else ""
+    lines += [
+        "",
+        f"Sum of the job wall times: {ran:.1f} s{where} (side by side at some scales).",
+        "",
+    ]
     if "fig5a" in results:
         f = results["fig5a"]
         dqn, gpi, reg = f["dqn_final"], f["gpi_true_w"], f["regressed_w_final"]

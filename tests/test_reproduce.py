@@ -208,6 +208,7 @@ def test_tiny_reproduction_end_to_end_then_reuses_every_run(tmp_path):
         assert curve and all({"episodes", "mean", "sem", "n_seeds"} <= set(p) for p in curve)
     assert set(results["fig7"]["fixed_w"]) == {"1,1", "1,0", "1,-1"}
     assert set(results["fig7"]["omega"]["final"]) == {"mean", "sem", "n_seeds"}
+    assert results["meta"]["cpu"] and results["meta"]["cores"] == os.cpu_count()
     numbers = list(_finite_numbers(results))
     assert numbers and all(math.isfinite(v) for _, v in numbers), [
         p for p, v in numbers if not math.isfinite(v)
@@ -218,6 +219,7 @@ def test_tiny_reproduction_end_to_end_then_reuses_every_run(tmp_path):
         assert os.path.getsize(png) > 1000, png
         assert f"(fig{figure}.png)" in report
     assert "| dqn_w3 |" in report and "more than 70%" in report
+    assert f"on {results['meta']['cpu']} ({os.cpu_count()} cores)" in report
 
     again = _reproduce("--scale=tiny", f"--workdir={workdir}", timeout=120)
     assert again.returncode == 0, again.stderr[-2000:]
