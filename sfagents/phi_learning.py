@@ -57,7 +57,6 @@ def stage_configs(c, workdir: str):
     regress.train.num_episodes = c.phi_learning.regress_episodes
     regress.train.eval_every_episodes = 1
     regress.train.eval_episodes = c.phi_learning.regress_eval_episodes
-    regress.train.seed_groups = 1  # the groups are for the SF stage's state; this one is small
     regress.checkpoint.every_evals = max(1, c.phi_learning.regress_episodes // 4)
     return sf, regress
 

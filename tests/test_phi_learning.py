@@ -35,14 +35,6 @@ def test_stage_configs_validate_and_follow_the_spec(tmp_path):
     assert r.learner.learning_rate == 3e-2 and r.eval_every_episodes == 1
 
 
-def test_seed_groups_are_the_sf_stages_only(tmp_path):
-    c = tiny(3)
-    c.num_seeds, c.train.seed_groups = 4, 2
-    sf, regress = phi_learning.stage_configs(c, str(tmp_path))
-    assert config.validate(sf, tuple(train.AGENTS)).seed_groups == 2
-    assert config.validate(regress, tuple(train.AGENTS)).seed_groups == 1
-
-
 def test_pipeline_runs_and_resumes(tmp_path):
     c = tiny(3)
     results = phi_learning.run(c, str(tmp_path), progress=False)
