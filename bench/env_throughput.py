@@ -40,8 +40,7 @@ import numpy as np
 from absl import app, flags
 
 from bench import numpy_scavenger
-from sfagents.envs import scavenger, wrappers
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs import base, scavenger, wrappers
 
 _REPEATS = flags.DEFINE_integer("repeats", 5, "Timed calls per size (after one warm-up call).")
 _SIZES = flags.DEFINE_list("sizes", ["1", "64", "1024", "8192"], "Numbers of vmapped envs B.")
@@ -62,20 +61,21 @@ def default_steps(batch: int, episode_length: int) -> int:
     return math.ceil(steps / episode_length) * episode_length
 
 
-def make_rollout(batch: int, steps: int, params: EnvParams, with_obs: bool = True):
-    """A jitted (key, VecState, acc) -> (key, VecState, acc) running `steps` random-policy steps."""
+def make_rollout(batch: int, steps: int, env: scavenger.Scavenger, with_obs: bool = True):
+    """A jitted (key, VecState, acc, params) -> (key, VecState, acc) running `steps`
+    random-policy steps of `env` (the params, w, are an argument)."""
 
-    def body(carry, _):
-        key, state, acc = carry
-        key, key_action, key_step = jax.random.split(key, 3)
-        action = jax.random.randint(key_action, (batch,), 0, scavenger.NUM_ACTIONS)
-        state, out = wrappers.step(key_step, state, action, params)
-        acc = acc + jnp.sum(out.reward) + jnp.sum(out.phi)
-        if with_obs:  # consume both observations so that XLA must compute them
-            acc = acc + jnp.sum(out.obs_tp1) + jnp.sum(state.obs)
-        return (key, state, acc), None
+    def rollout(key, state, acc, params):
+        def body(carry, _):
+            key, state, acc = carry
+            key, key_action, key_step = jax.random.split(key, 3)
+            action = jax.random.randint(key_action, (batch,), 0, env.num_actions)
+            state, out = wrappers.step(key_step, state, action, env, params)
+            acc = acc + jnp.sum(out.reward) + jnp.sum(out.phi)
+            if with_obs:  # consume both observations so that XLA must compute them
+                acc = acc + jnp.sum(out.obs_tp1) + jnp.sum(state.obs)
+            return (key, state, acc), None
 
-    def rollout(key, state, acc):
         (key, state, acc), _ = jax.lax.scan(body, (key, state, acc), None, length=steps)
         if with_obs:
             return key, state, acc
@@ -85,40 +85,50 @@ def make_rollout(batch: int, steps: int, params: EnvParams, with_obs: bool = Tru
     return jax.jit(rollout, donate_argnums=(1,))
 
 
-def time_jax(batch: int, steps: int, repeats: int, params: EnvParams, seed: int, with_obs=True):
+def time_jax(
+    batch: int,
+    steps: int,
+    repeats: int,
+    env: scavenger.Scavenger,
+    params: base.EnvParams,
+    seed: int,
+    with_obs=True,
+):
     """Env steps/s of `repeats` timed calls (after a compile + warm-up call)."""
-    rollout = make_rollout(batch, steps, params, with_obs)
+    rollout = make_rollout(batch, steps, env, with_obs)
     key = jax.random.key(seed)
     key, key_reset = jax.random.split(key)
-    state = wrappers.reset(key_reset, params, (batch,))
+    state = wrappers.reset(key_reset, env, params, (batch,))
     acc = jnp.zeros((), jnp.float32)
     t0 = time.perf_counter()
-    key, state, acc = jax.block_until_ready(rollout(key, state, acc))
+    key, state, acc = jax.block_until_ready(rollout(key, state, acc, params))
     warmup = time.perf_counter() - t0
     rates, cpu_rates = [], []
     for _ in range(repeats):
         if not with_obs:  # the variant returned a placeholder obs; give it a real one back
-            state = state._replace(obs=jnp.zeros((batch, *params.obs_shape), jnp.float32))
+            state = state._replace(obs=jnp.zeros((batch, *env.obs_shape), jnp.float32))
         t0, c0 = time.perf_counter(), time.process_time()
-        key, state, acc = jax.block_until_ready(rollout(key, state, acc))
+        key, state, acc = jax.block_until_ready(rollout(key, state, acc, params))
         rates.append(batch * steps / (time.perf_counter() - t0))
         cpu_rates.append(batch * steps / (time.process_time() - c0))
     assert np.isfinite(float(acc))
     return rates, cpu_rates, warmup
 
 
-def time_numpy(steps: int, repeats: int, params: EnvParams, seed: int):
+def time_numpy(
+    steps: int, repeats: int, env: scavenger.Scavenger, params: base.EnvParams, seed: int
+):
     """Env steps/s of the numpy baseline, one environment, random policy."""
-    env = numpy_scavenger.NumpyScavenger(params)
+    sim = numpy_scavenger.NumpyScavenger(env, params)
     rng = np.random.default_rng(seed)
-    env.reset(rng)
+    sim.reset(rng)
     rates, cpu_rates = [], []
     for _ in range(repeats + 1):  # the first is a warm-up
         actions = rng.integers(0, scavenger.NUM_ACTIONS, steps).tolist()
         total = 0.0
         t0, c0 = time.perf_counter(), time.process_time()
         for a in actions:
-            obs, r, phi, done = env.step(a)
+            obs, r, phi, done = sim.step(a)
             total += r
         rates.append(steps / (time.perf_counter() - t0))
         cpu_rates.append(steps / (time.process_time() - c0))
@@ -131,7 +141,8 @@ def _fmt(rate: float) -> str:
 
 def main(argv):
     del argv
-    params = EnvParams()  # reference protocol, linear task, 50-step episodes
+    env = scavenger.Scavenger()  # reference protocol, linear task, 50-step episodes
+    params = env.default_params()  # w3 = (1, -1)
     sizes = [int(s) for s in _SIZES.value]
     repeats = _REPEATS.value
     if _CHECK.value:
@@ -139,7 +150,7 @@ def main(argv):
 
     print(f"jax {jax.__version__} on {jax.devices()[0].platform}, {len(jax.devices())} device(s)")
     print(f"{os.cpu_count()} CPUs; load average at start {os.getloadavg()[0]:.2f} (1 min)")
-    np_rates, np_cpu = time_numpy(_NUMPY_STEPS.value, repeats, params, _SEED.value)
+    np_rates, np_cpu = time_numpy(_NUMPY_STEPS.value, repeats, env, params, _SEED.value)
     np_median = statistics.median(np_rates)
     print(
         f"numpy baseline (1 env, Python loop): median {_fmt(np_median)} steps/s "
@@ -150,12 +161,12 @@ def main(argv):
 
     rows = []
     for batch in sizes:
-        steps = _STEPS.value or default_steps(batch, params.episode_length)
-        rates, cpu_rates, warmup = time_jax(batch, steps, repeats, params, _SEED.value)
+        steps = _STEPS.value or default_steps(batch, env.episode_length)
+        rates, cpu_rates, warmup = time_jax(batch, steps, repeats, env, params, _SEED.value)
         row = dict(batch=batch, steps=steps, rates=rates, cpu=statistics.median(cpu_rates))
         if _NO_OBS.value:
             row["no_obs"] = statistics.median(
-                time_jax(batch, steps, repeats, params, _SEED.value, with_obs=False)[0]
+                time_jax(batch, steps, repeats, env, params, _SEED.value, with_obs=False)[0]
             )
         rows.append(row)
         med = statistics.median(rates)

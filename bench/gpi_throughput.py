@@ -27,9 +27,9 @@ def main(argv):
     import jax.numpy as jnp
 
     from sfagents import gpi_eval, library, networks
-    from sfagents.envs.scavenger import EnvParams
+    from sfagents.envs.scavenger import Scavenger
 
-    env = EnvParams()
+    env = Scavenger()
     tasks = gpi_eval.fig6_tasks()
     print(
         f"| P | steps/s (median) | min | max |  ({_SEEDS.value} seeds x 19 tasks x "
@@ -37,11 +37,17 @@ def main(argv):
     )
     print("|---|---|---|---|")
     for num_policies in (2, 5, 20):
-        net = networks.SFNetwork(num_policies)
+        hidden = (64, 128)
+        net = networks.SFNetwork(
+            env.inputs(), num_policies, env.num_actions, env.num_features, hidden
+        )
         keys = jax.random.split(jax.random.key(num_policies), _SEEDS.value)
         params = jax.vmap(net.init, in_axes=(0, None))(keys, jnp.zeros(env.obs_shape))
-        policies = jax.random.uniform(jax.random.key(0), (num_policies, 2), minval=-1, maxval=1)
-        lib = library.create(library.make_member(params, policies, (64, 128)), env)
+        policies = jax.random.uniform(
+            jax.random.key(0), (num_policies, env.num_features), minval=-1, maxval=1
+        )
+        member = library.make_member(params, policies, hidden, num_actions=env.num_actions)
+        lib = library.create(member, env)
         steps = _SEEDS.value * len(tasks) * _EPISODES.value * env.episode_length
         library.evaluate(lib, tasks, jax.random.key(0), _EPISODES.value)  # compile
         times = []

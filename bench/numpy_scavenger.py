@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sfagents.envs.scavenger import ARENA, FREE_CELLS, MOVES, NUM_ACTIONS, WALL, EnvParams
+from sfagents.envs.base import EnvParams
+from sfagents.envs.scavenger import ARENA, FREE_CELLS, MOVES, NUM_ACTIONS, WALL, Scavenger
 
 # ROLL[x, y] is the int [11, 11] table of flat cells drawn at each egocentric
 # position when the agent is at (x, y): ROLL[x, y][i, j] = ((x + i) % 11) * 11 + (y + j) % 11.
@@ -38,22 +39,30 @@ class NumpyScavenger:
     act on (after an episode ends, the first one of the next episode).
     """
 
-    def __init__(self, params: EnvParams | None = None, auto_reset: bool = True):
-        params = EnvParams() if params is None else params
-        if params.respawn or params.task != "linear":
+    def __init__(
+        self,
+        env: Scavenger | None = None,
+        params: EnvParams | None = None,
+        auto_reset: bool = True,
+    ):
+        env = Scavenger() if env is None else env
+        params = env.default_params() if params is None else params
+        if env.respawn or env.task != "linear":
             raise ValueError("the numpy baseline implements the reference protocol only")
-        self.params = params
+        self.env = env
         self.auto_reset = auto_reset
-        self.num_types = params.num_types
+        self.num_types = env.num_types
         self.w = np.asarray(params.w, np.float32)
-        self.wall_code = params.num_types + 2
+        if self.w.shape != (env.num_types,):
+            raise ValueError(f"w of shape {self.w.shape}: the env has {env.num_types} types")
+        self.wall_code = env.num_types + 2
         # Codes drawn in channels [type 0..D-1, agent, wall]; the agent code never
         # occurs in the grid, its channel is set at [0, 0] directly.
-        self.channel_codes = np.arange(1, params.num_channels + 1, dtype=np.int8)
+        self.channel_codes = np.arange(1, env.num_channels + 1, dtype=np.int8)
         self.rng = np.random.default_rng(0)
         self.grid = np.zeros((ARENA, ARENA), np.int8)
         self.codes = np.zeros(ARENA * ARENA, np.int8)  # grid with walls as `wall_code`, flat
-        self.counts = np.zeros(params.num_types, np.int32)
+        self.counts = np.zeros(env.num_types, np.int32)
         self.x = self.y = 1
         self.t = 0
         self.obs = self.observe()
@@ -73,7 +82,7 @@ class NumpyScavenger:
         """Objects placed one by one on uniform free cells, then the agent; returns the obs."""
         if rng is not None:
             self.rng = rng
-        n = self.params.num_objects
+        n = self.env.num_objects
         # n + 1 distinct walkable cells in random order: the same law as placing
         # them one at a time uniformly among the cells still free.
         cells = self.rng.choice(FREE_CELLS, n + 1, replace=False)
@@ -118,7 +127,7 @@ class NumpyScavenger:
             self.counts[kind] -= 1
         r = float(np.dot(phi, self.w))
         self.t += 1
-        done = self.t >= self.params.episode_length
+        done = self.t >= self.env.episode_length
         obs = self.observe()
         if done and self.auto_reset:
             self.reset()
@@ -169,73 +178,77 @@ def check(num_episodes: int = 2, seed: int = 0, verbose: bool = True) -> None:
     """
     import jax
 
-    from sfagents.envs import scavenger
+    from sfagents.envs import scavenger, task_params
 
-    jstep = jax.jit(scavenger.step, static_argnames="params")
-    jobserve = jax.jit(scavenger.observe, static_argnames="params")
-    jreset = jax.jit(scavenger.reset, static_argnames="params")
+    jstep = jax.jit(scavenger.step, static_argnames="env")
+    jobserve = jax.jit(scavenger.observe, static_argnames="env")
+    jreset = jax.jit(scavenger.reset, static_argnames="env")
     key = jax.random.key(seed)
+    scav = scavenger.Scavenger()  # reference protocol, linear task
 
-    def compare(env, params, grid, agent, counts, t, action, expect_agent=None, where=""):
+    def compare(sim, params, grid, agent, counts, t, action, expect_agent=None, where=""):
         state = scavenger.State(
             grid=jax.numpy.asarray(grid, jax.numpy.int8),
             agent=jax.numpy.asarray(agent, jax.numpy.int32),
             counts=jax.numpy.asarray(counts, jax.numpy.int32),
             t=jax.numpy.asarray(t, jax.numpy.int32),
         )
-        obs0 = env.set_state(grid, agent, counts, t)
-        np.testing.assert_array_equal(obs0, np.asarray(jobserve(state, params)), f"obs0 {where}")
-        j_obs, j_state, j_r, j_phi, j_done = jstep(key, state, np.int32(action), params)
-        n_obs, n_r, n_phi, n_done = env.step(action)
-        n_agent = (env.x, env.y)
+        obs0 = sim.set_state(grid, agent, counts, t)
+        np.testing.assert_array_equal(obs0, np.asarray(jobserve(state, scav)), f"obs0 {where}")
+        j_obs, j_state, j_ts = jstep(key, state, np.int32(action), scav, params)
+        j_r, j_phi, j_done = j_ts.reward, j_ts.phi, j_ts.truncated
+        assert not bool(j_ts.terminated), where
+        n_obs, n_r, n_phi, n_done = sim.step(action)
+        n_agent = (sim.x, sim.y)
         j_agent = tuple(int(v) for v in np.asarray(j_state.agent))
         if expect_agent is not None:
             assert j_agent == tuple(expect_agent), f"JAX agent {j_agent} != {expect_agent} {where}"
         assert n_agent == j_agent, f"agent {n_agent} != {j_agent} {where}"
-        np.testing.assert_array_equal(env.grid, np.asarray(j_state.grid), f"grid {where}")
-        np.testing.assert_array_equal(env.counts, np.asarray(j_state.counts), f"counts {where}")
-        assert env.t == int(j_state.t), where
+        np.testing.assert_array_equal(sim.grid, np.asarray(j_state.grid), f"grid {where}")
+        np.testing.assert_array_equal(sim.counts, np.asarray(j_state.counts), f"counts {where}")
+        assert sim.t == int(j_state.t), where
         assert n_r == float(j_r), f"reward {n_r} != {float(j_r)} {where}"
         np.testing.assert_array_equal(n_phi, np.asarray(j_phi), f"phi {where}")
         assert n_done == bool(j_done), f"done {n_done} != {bool(j_done)} {where}"
         np.testing.assert_array_equal(n_obs, np.asarray(j_obs), f"obs {where}")
-        assert n_obs.dtype == np.float32 and n_obs.shape == params.obs_shape
+        assert n_obs.dtype == np.float32 and n_obs.shape == scav.obs_shape
         return j_state
 
     num_checked = 0
-    for params in (EnvParams(), EnvParams(w=(0.25, -1.5))):
-        env = NumpyScavenger(params, auto_reset=False)  # keep the state to compare it
+    for params in (scav.default_params(), task_params(scav, (0.25, -1.5))):
+        sim = NumpyScavenger(scav, params, auto_reset=False)  # keep the state to compare it
+        w = np.asarray(params.w).tolist()
         for i, (g, agent, counts, t, a, expect) in enumerate(_hand_built_cases()):
-            compare(env, params, g, agent, counts, t, a, expect, where=f"case {i} w={params.w}")
+            compare(sim, params, g, agent, counts, t, a, expect, where=f"case {i} w={w}")
             num_checked += 1
 
     # Full episodes from JAX resets, same actions, compared after every step.
-    params = EnvParams()
-    env = NumpyScavenger(params, auto_reset=False)
+    params = scav.default_params()
+    sim = NumpyScavenger(scav, params, auto_reset=False)
     rng = np.random.default_rng(seed)
     for ep in range(num_episodes):
-        _, state = jreset(jax.random.fold_in(key, ep), params)
-        for t in range(params.episode_length):
+        _, state = jreset(jax.random.fold_in(key, ep), scav)
+        for t in range(scav.episode_length):
             a = int(rng.integers(NUM_ACTIONS))
             s = jax.tree.map(np.asarray, state)
-            state = compare(env, params, s.grid, s.agent, s.counts, s.t, a, where=f"ep {ep} t {t}")
+            state = compare(sim, params, s.grid, s.agent, s.counts, s.t, a, where=f"ep {ep} t {t}")
             num_checked += 1
-        assert int(state.t) == params.episode_length
+        assert int(state.t) == scav.episode_length
 
     # Auto-reset: the last step returns the episode's own last obs, then a fresh episode.
-    env = NumpyScavenger(params)
-    env.reset(np.random.default_rng(seed))
-    for t in range(params.episode_length):
-        obs, _, _, done = env.step(int(rng.integers(NUM_ACTIONS)))
-        assert done == (t == params.episode_length - 1)
-    assert env.t == 0 and env.obs is not obs and env.obs.sum() == params.num_objects + 1 + 21
+    sim = NumpyScavenger(scav, params)
+    sim.reset(np.random.default_rng(seed))
+    for t in range(scav.episode_length):
+        obs, _, _, done = sim.step(int(rng.integers(NUM_ACTIONS)))
+        assert done == (t == scav.episode_length - 1)
+    assert sim.t == 0 and sim.obs is not obs and sim.obs.sum() == scav.num_objects + 1 + 21
     # The numpy reset: 10 objects on distinct walkable cells, the agent on another.
     for _ in range(20):
-        env.reset()
-        assert (env.grid > 0).sum() == params.num_objects and not (env.grid[WALL] > 0).any()
-        assert not WALL[env.x, env.y] and env.grid[env.x, env.y] == 0
-        np.testing.assert_array_equal(env.counts, np.bincount(env.grid[env.grid > 0] - 1, None, 2))
-        assert env.obs[0, 0, params.num_types] == 1 and env.obs.sum() == 10 + 1 + 21
+        sim.reset()
+        assert (sim.grid > 0).sum() == scav.num_objects and not (sim.grid[WALL] > 0).any()
+        assert not WALL[sim.x, sim.y] and sim.grid[sim.x, sim.y] == 0
+        np.testing.assert_array_equal(sim.counts, np.bincount(sim.grid[sim.grid > 0] - 1, None, 2))
+        assert sim.obs[0, 0, scav.num_types] == 1 and sim.obs.sum() == 10 + 1 + 21
     if verbose:
         print(f"numpy baseline agrees with the JAX env on {num_checked} transitions")
 

@@ -18,12 +18,16 @@ def get_config() -> ml_collections.ConfigDict:
     c.num_devices = 0  # local devices to shard seeds over; 0 = all that divide num_seeds
 
     c.env = ml_collections.ConfigDict()
-    c.env.episode_length = 50  # steps per training episode (SPEC section 1)
-    c.env.num_objects = 10  # objects on the grid
-    c.env.num_types = 2  # object types = feature dimension D
-    c.env.respawn = False  # False: reference protocol; True: the paper's text
-    c.env.task = "linear"  # "linear" (r = phi . w) or "more_abundant"
-    c.env.w = (1.0, -1.0)  # the linear task's w (w3 of the paper)
+    # A built-in (sfagents.envs.BUILTIN) or a user's factory "package.module:make_env",
+    # called with env.kwargs (replace the whole kwargs section with another environment's).
+    c.env.name = "scavenger"
+    c.env.episode_length = 50  # the time limit: steps per training episode (SPEC section 1)
+    c.env.w = (1.0, -1.0)  # the task vector w in the env's params (w3); (): the env's default
+    c.env.kwargs = ml_collections.ConfigDict()
+    c.env.kwargs.num_objects = 10  # Scavenger: objects on the grid
+    c.env.kwargs.num_types = 2  # object types = feature dimension D
+    c.env.kwargs.respawn = False  # False: reference protocol; True: the paper's text
+    c.env.kwargs.task = "linear"  # "linear" (r = phi . w) or "more_abundant"
 
     c.sf = ml_collections.ConfigDict()
     c.sf.policies = ((1.0, 0.0), (0.0, 1.0))  # agent "sf": the policy set, one w_p per row
@@ -59,6 +63,7 @@ def get_config() -> ml_collections.ConfigDict:
 
     c.network = ml_collections.ConfigDict()
     c.network.hidden = (64, 128)  # ReLU torso widths
+    c.network.torso = "mlp"  # "mlp", or "conv": two 3 x 3 convolutions first (image obs)
 
     c.actor = ml_collections.ConfigDict()
     c.actor.num_envs = 10  # E, lock-step environments per seed

@@ -9,5 +9,5 @@ from configs import base
 
 def get_config(arg: str | None = None):
     c, _ = base.make(arg, "configs/dqn_more_abundant.py")
-    c.env.task = "more_abundant"
+    c.env.kwargs.task = "more_abundant"
     return c

@@ -9,6 +9,6 @@ from configs import base
 
 def get_config(arg: str | None = None):
     c, _ = base.make(arg, "configs/dqn_w3.py")
-    c.env.task = "linear"
+    c.env.kwargs.task = "linear"
     c.env.w = (1.0, -1.0)
     return c

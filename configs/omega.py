@@ -17,7 +17,7 @@ from configs import base
 def get_config(arg: str | None = None):
     c, pairs = base.make(arg, "configs/omega.py", allowed=("library", "hold"))
     c.agent = "omega"
-    c.env.task = "more_abundant"
+    c.env.kwargs.task = "more_abundant"
     c.omega.library = pairs.get("library", "runs/sf_12/library")
     hold = pairs.get("hold", "1")
     if hold == "until_pickup":

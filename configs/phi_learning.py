@@ -22,7 +22,7 @@ def get_config(arg: str | None = None):
         )
     c.job = "phi_learning"
     c.phi_learning.dim = int(dim)
-    c.env.task = "linear"
+    c.env.kwargs.task = "linear"
     c.env.w = (1.0, -1.0)
     if "quick" in (arg or "").split(","):
         c.phi_learning.iterations = 200

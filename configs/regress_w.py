@@ -25,7 +25,7 @@ def get_config(arg: str | None = None):
             f"configs/regress_w.py argument figure={figure!r} is invalid: allowed '5a' or '5b'"
         )
     c.agent = "regress_w"
-    c.env.task = "linear"
+    c.env.kwargs.task = "linear"
     c.env.w = (1.0, -1.0)
     c.regress_w.library = pairs.get("library", "runs/sf_12/library")
     c.regress_w.estimator = pairs.get("estimator", "online")

@@ -1,8 +1,9 @@
-"""The actor half of training: an agent's policy over E lock-step environments.
+"""The actor half of training: an agent's policy over E environments of any `Environment`.
 
-The episode clock is an explicit, unbatched argument (`env_steps`, steps taken
-by each environment so far): every environment of a run shares it, so the
-auto-reset stays a real branch even when seeds are vmapped.
+For a fixed-horizon environment the episode clock is an explicit, unbatched argument
+(`env_steps`, steps taken by each environment so far): every environment of a run shares
+it, so the auto-reset stays a real branch even when seeds are vmapped. Other environments
+reset, and start the agent's episode state, member by member where their episodes end.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from sfagents.envs import wrappers
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs.base import Environment, EnvParams
 from sfagents.types import Agent, Params, PyTree, Transition
 
 
@@ -35,16 +36,19 @@ class RolloutStats(NamedTuple):
     return_sum: jax.Array
 
 
-def init(agent: Agent, env_params: EnvParams, num_envs: int, key: jax.Array) -> ActorState:
+def init(
+    agent: Agent, env: Environment, env_params: EnvParams, num_envs: int, key: jax.Array
+) -> ActorState:
     key_env, key_extra = jax.random.split(key)
     return ActorState(
-        env=wrappers.reset(key_env, env_params, (num_envs,)),
+        env=wrappers.reset(key_env, env, env_params, (num_envs,)),
         extra=agent.init_extra(key_extra, num_envs),
     )
 
 
 def rollout(
     agent: Agent,
+    env: Environment,
     env_params: EnvParams,
     params: Params,
     state: ActorState,
@@ -57,34 +61,41 @@ def rollout(
 
     Args:
       env_steps: int []; steps each environment had taken before this call
-        (unbatched; episodes end when it reaches a multiple of the length).
+        (unbatched; a fixed-horizon environment's episodes end when it reaches a
+        multiple of the length).
 
     Returns:
       The new state, the transitions [T, E] and statistics of the episodes
       that ended.
     """
-    length = env_params.episode_length
+    length = env.episode_length
 
     def one_step(carry, inputs):
         state, stats = carry
         key, t = inputs
         key_act, key_env, key_episode = jax.random.split(key, 3)
         action, extra, record = agent.act(params, state.extra, state.env.obs, key_act, epsilon)
-        episode_end = (t + 1) % length == 0
-        env, out = wrappers.step(key_env, state.env, action, env_params, episode_end)
-        extra = agent.observe(extra, out.phi)
-        extra = jax.lax.cond(
-            episode_end,
-            lambda e: agent.begin_episode(key_episode, e),
-            lambda e: e,
-            extra,
-        )
+        if env.fixed_horizon:
+            episode_end = (t + 1) % length == 0
+            vec, out = wrappers.step(key_env, state.env, action, env, env_params, episode_end)
+            extra = agent.observe(extra, out.phi)
+            extra = jax.lax.cond(
+                episode_end,
+                lambda e: agent.begin_episode(key_episode, e),
+                lambda e: e,
+                extra,
+            )
+        else:
+            vec, out = wrappers.step(key_env, state.env, action, env, env_params)
+            extra = agent.observe(extra, out.phi)
+            extra = wrappers.where_done(out.done, agent.begin_episode(key_episode, extra), extra)
         transition = Transition(
             obs_tm1=state.env.obs,
             action_tm1=action,
             reward_t=out.reward,
             phi_t=out.phi,
             obs_t=out.obs_tp1,
+            terminated_t=out.terminated,
             extra=record,
         )
         done = out.done.astype(jnp.float32)
@@ -92,7 +103,7 @@ def rollout(
             episodes=stats.episodes + jnp.sum(out.done, dtype=jnp.int32),
             return_sum=stats.return_sum + jnp.sum(done * out.episode_return),
         )
-        return (ActorState(env=env, extra=extra), stats), transition
+        return (ActorState(env=vec, extra=extra), stats), transition
 
     zero = RolloutStats(episodes=jnp.zeros((), jnp.int32), return_sum=jnp.zeros((), jnp.float32))
     steps = env_steps + jnp.arange(num_steps)
@@ -104,6 +115,7 @@ def rollout(
 
 def evaluate(
     policy: Callable,
+    env: Environment,
     env_params: EnvParams,
     key: jax.Array,
     num_episodes: int,
@@ -111,10 +123,12 @@ def evaluate(
     policy_state: PyTree = (),
     observe: Callable | None = None,
 ) -> jax.Array:
-    """Episodes of a deterministic policy on fresh environments, all in parallel.
+    """Episodes of a deterministic policy on fresh environments, all in parallel: one
+    episode each, `env.episode_length` steps at most (rewards after a termination are not
+    counted).
 
     Args:
-      policy: (obs [E, 11, 11, C], policy_state) -> (action [E], policy_state).
+      policy: (obs [E, *obs_shape], policy_state) -> (action [E], policy_state).
       w: optional [D]; the reward is then phi . w (a linear task chosen at run
         time) instead of the environment's.
       policy_state: the policy's initial per-env state (e.g. an option held).
@@ -124,18 +138,22 @@ def evaluate(
       The undiscounted return of each episode [num_episodes] (SPEC section 3).
     """
     key_reset, key_run = jax.random.split(key)
-    state = wrappers.reset(key_reset, env_params, (num_episodes,))
+    state = wrappers.reset(key_reset, env, env_params, (num_episodes,))
     never = jnp.zeros((), bool)  # one episode: no reset
 
     def one_step(carry, key):
-        state, policy_state = carry
+        state, policy_state, alive = carry
         action, policy_state = policy(state.obs, policy_state)
-        state, out = wrappers.step(key, state, action, env_params, never)
+        vec, out = wrappers.step(key, state, action, env, env_params, never)
         if observe is not None:
             policy_state = observe(policy_state, out.phi)
         reward = out.reward if w is None else out.phi @ w
-        return (state, policy_state), reward
+        if env.fixed_horizon:  # every episode runs the whole scan
+            return (vec, policy_state, alive), reward
+        # After its episode ended a member plays on in a fresh one, uncounted.
+        return (vec, policy_state, alive & ~out.done), jnp.where(alive, reward, 0.0)
 
-    keys = jax.random.split(key_run, env_params.episode_length)
-    _, rewards = jax.lax.scan(one_step, (state, policy_state), keys)
+    keys = jax.random.split(key_run, env.episode_length)
+    alive = jnp.ones((num_episodes,), bool)
+    _, rewards = jax.lax.scan(one_step, (state, policy_state, alive), keys)
     return jnp.sum(rewards, axis=0)

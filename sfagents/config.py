@@ -9,12 +9,15 @@ before anything is written.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from typing import Any
 
 import ml_collections
+import numpy as np
 
-from sfagents.envs.scavenger import EnvParams
+from sfagents import envs, networks
+from sfagents.envs.base import Environment, EnvParams
 from sfagents.learner import LearnerConfig
 
 
@@ -64,9 +67,13 @@ class Settings:
     seed: int
     num_seeds: int
     num_devices: int
-    env: EnvParams
-    eval_env: EnvParams
+    env_name: str
+    env_kwargs: dict
+    env: Environment
+    eval_env: Environment
+    w: tuple[float, ...]
     hidden: tuple[int, ...]
+    torso: str
     policies: tuple[tuple[float, ...], ...]
     sf_features: str
     omega_library: str
@@ -90,6 +97,11 @@ class Settings:
     checkpoint_keep: int
 
     @property
+    def env_params(self) -> EnvParams:
+        """The environment's data: its default params with the task vector `w`."""
+        return envs.task_params(self.env, self.w)
+
+    @property
     def updates_per_eval(self) -> int:
         """Learner steps between evaluation points."""
         ticks = self.eval_every_episodes * self.env.episode_length // self.num_envs
@@ -109,22 +121,35 @@ class Settings:
         return self.num_episodes * self.env.episode_length
 
 
-def _env_params(c, section: str, episode_length: int) -> EnvParams:
-    env = c.env
-    w = env.w
-    _check("env.w", w, isinstance(w, tuple | list), "a tuple of numbers, e.g. (1.0, -1.0)")
+def _kwargs(c) -> dict:
+    """`config.env.kwargs` as plain JSON data."""
+    kwargs = c.env.kwargs
+    kwargs = kwargs.to_dict() if hasattr(kwargs, "to_dict") else dict(kwargs or {})
+    return json.loads(json.dumps(kwargs))
+
+
+def environment(c) -> tuple[Environment, tuple[float, ...]]:
+    """The environment `config.env` names, with its time limit, and the task vector w
+    (`env.w`; empty: the environment's default)."""
+    name, kwargs = c.env.name, _kwargs(c)
+    _check(
+        "env.name", name, isinstance(name, str) and bool(name), "a built-in name or module:factory"
+    )
+    episode_length = _int(c, "env.episode_length", 1)
     try:
-        return EnvParams(
-            episode_length=episode_length,
-            num_objects=env.num_objects,
-            num_types=env.num_types,
-            respawn=env.respawn,
-            task=env.task,
-            w=tuple(w),
-        )
-    except ValueError as error:  # EnvParams names the field; re-anchor it on the config
-        message = str(error).replace("EnvParams.", f"config.{section}.", 1)
-        raise ConfigError(message) from None
+        env = envs.make(name, kwargs, field="config.env")
+        env = env.with_episode_length(episode_length)
+    except ValueError as error:  # EnvError, or the time limit refused
+        raise ConfigError(str(error)) from None
+    w = c.env.w
+    _check("env.w", w, isinstance(w, tuple | list), "a tuple of numbers, e.g. (1.0, -1.0)")
+    if len(w) == 0:
+        w = tuple(float(x) for x in np.asarray(env.default_params().w))
+    try:
+        envs.task_params(env, w, field="config.env.w")
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    return env, tuple(float(x) for x in w)
 
 
 def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
@@ -134,9 +159,10 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
     num_seeds = _int(c, "num_seeds", 1)
     num_devices = _int(c, "num_devices", 0)
     episode_length = _int(c, "env.episode_length", 1)
-    env = _env_params(c, "env", episode_length)
-    eval_length = _int(c, "train.eval_episode_length", 1)
-    eval_env = _env_params(c, "env", eval_length)
+    env, w = environment(c)
+    eval_env = env.with_episode_length(_int(c, "train.eval_episode_length", 1))
+    torso = c.network.torso
+    _check("network.torso", torso, torso in networks.TORSOS, f"one of {list(networks.TORSOS)}")
     hidden = tuple(c.network.hidden)
     _check(
         "network.hidden",
@@ -148,13 +174,13 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
     features = str(c.sf.features)
     ok = isinstance(policies, tuple | list) and len(policies) > 0
     ok = ok and all(isinstance(w, tuple | list) for w in policies)
-    dim = (len(policies[0]) if features else env.num_types) if ok else 0
+    dim = (len(policies[0]) if features else env.num_features) if ok else 0
     _check(
         "sf.policies",
         policies,
-        ok and dim > 0 and all(len(w) == dim for w in policies),
-        "a non-empty tuple of task vectors of one length: env.num_types="
-        f"{env.num_types} for the true phi, the learned dimension with sf.features",
+        ok and dim > 0 and all(len(p) == dim for p in policies),
+        "a non-empty tuple of task vectors of one length: the environment's num_features="
+        f"{env.num_features} for the true phi, the learned dimension with sf.features",
     )
     policies = tuple(tuple(float(x) for x in w) for w in policies)
     estimator = c.regress_w.estimator
@@ -207,9 +233,13 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         seed=seed,
         num_seeds=num_seeds,
         num_devices=num_devices,
+        env_name=str(c.env.name),
+        env_kwargs=_kwargs(c),
         env=env,
         eval_env=eval_env,
+        w=w,
         hidden=hidden,
+        torso=torso,
         policies=policies,
         sf_features=features,
         omega_library=str(c.omega.library),

@@ -27,8 +27,14 @@ import optax
 
 from sfagents import learner as learner_lib
 from sfagents import networks
-from sfagents.envs import scavenger, wrappers
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs import wrappers
+from sfagents.envs.scavenger import Scavenger
+
+# The data of the paper's protocol: Scavenger, as a random policy sees it. Another
+# environment may stand in if, like Scavenger, it has `observe(state)` and `num_objects`
+# (the most features one episode can collect).
+DEFAULT_INPUTS = Scavenger().inputs()
+NUM_ACTIONS = Scavenger.num_actions
 
 # The training tasks w1, w2, w5, w4 of the paper, each scaled to unit norm (w3 is held out).
 TRAIN_TASKS = np.array([[1, 0], [0, 1], [1, 1], [-1, 1]], np.float32)
@@ -48,17 +54,17 @@ class Settings(NamedTuple):
     steps_per_iteration: int = 10
 
 
-def model(dim: int, hidden=(64, 128), num_actions: int = scavenger.NUM_ACTIONS) -> networks.MLP:
-    """The MLP behind phi_tilde: obs [..., 11, 11, C] -> [..., A * c] (pre-sigmoid)."""
-    return networks.MLP(hidden=tuple(hidden), num_outputs=num_actions * dim)
+def model(dim: int, hidden=(64, 128), inputs=DEFAULT_INPUTS) -> networks.MLP:
+    """The MLP behind phi_tilde: obs [..., *obs_shape] -> [..., A * c] (pre-sigmoid)."""
+    return networks.MLP(inputs, tuple(hidden), NUM_ACTIONS * dim)
 
 
 def phi_tilde(
     net: networks.MLP, params, obs: jax.Array, action: jax.Array, cut: bool = False
 ) -> jax.Array:
     """sigmoid(MLP(s)[a]): obs [B, 11, 11, C] (or, with `cut`, its inputs the network reads,
-    `scavenger.nonzero_part(obs)` [B, n]), action int [B] -> features [B, c] in (0, 1)."""
-    logits = net.apply(params, obs, cut).reshape(*action.shape, scavenger.NUM_ACTIONS, -1)
+    `net.inputs.flat(obs)` [B, n]), action int [B] -> features [B, c] in (0, 1)."""
+    logits = net.apply(params, obs, cut).reshape(*action.shape, NUM_ACTIONS, -1)
     chosen = jnp.take_along_axis(logits, action[..., None, None], axis=-2)[..., 0, :]
     return jax.nn.sigmoid(chosen)
 
@@ -103,7 +109,7 @@ def multitask_step(
 
 class Buffer(NamedTuple):
     """Kept transitions: obs uint8 [N, n] (the inputs the network reads of each image,
-    `scavenger.nonzero_part`), action int32 [N], phi float32 [N, D], size []."""
+    `Environment.inputs`), action int32 [N], phi float32 [N, D], size []."""
 
     obs: jax.Array
     action: jax.Array
@@ -119,16 +125,17 @@ def balanced_keep(key: jax.Array, picked: jax.Array) -> jax.Array:
     return picked | (rank < n_picked)
 
 
-def collect(key: jax.Array, env: EnvParams, num_episodes: int) -> tuple:
+def collect(key: jax.Array, env: Scavenger, num_episodes: int) -> tuple:
     """One iteration's data: `num_episodes` random-policy episodes, flattened to [T * E]."""
     key_reset, key_run = jax.random.split(key)
-    state = wrappers.reset(key_reset, env, (num_episodes,))
+    params = env.default_params()  # the features do not depend on the task
+    state = wrappers.reset(key_reset, env, params, (num_episodes,))
     never = jnp.zeros((), bool)
 
     def one_step(state, key):
         key_action, key_env = jax.random.split(key)
-        action = jax.random.randint(key_action, (num_episodes,), 0, scavenger.NUM_ACTIONS)
-        next_state, out = wrappers.step(key_env, state, action, env, never)
+        action = jax.random.randint(key_action, (num_episodes,), 0, env.num_actions)
+        next_state, out = wrappers.step(key_env, state, action, env, params, never)
         return next_state, (state.env, action, out.phi)
 
     # The images are drawn after the loop, all at once, from the states the loop keeps (the
@@ -137,12 +144,12 @@ def collect(key: jax.Array, env: EnvParams, num_episodes: int) -> tuple:
     _, (states, action, phi) = jax.lax.scan(
         one_step, state, jax.random.split(key_run, env.episode_length)
     )
-    obs = jax.vmap(jax.vmap(lambda s: scavenger.observe(s, env)))(states)
+    obs = jax.vmap(jax.vmap(env.observe))(states)
     flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
     return flat(obs), flat(action), flat(phi)
 
 
-def add(buffer: Buffer, key: jax.Array, obs, action, phi) -> Buffer:
+def add(buffer: Buffer, key: jax.Array, obs, action, phi, inputs=DEFAULT_INPUTS) -> Buffer:
     """Appends the balanced subset of a batch (kept ones in order; the rest dropped)."""
     keep = balanced_keep(key, jnp.any(phi != 0, axis=-1))
     capacity = buffer.action.shape[0]
@@ -150,14 +157,14 @@ def add(buffer: Buffer, key: jax.Array, obs, action, phi) -> Buffer:
     slot = jnp.where(keep & (slot < capacity), slot, capacity)  # out of range: dropped
     write = lambda buf, x: buf.at[slot].set(x.astype(buf.dtype), mode="drop")  # noqa: E731
     return Buffer(
-        obs=write(buffer.obs, scavenger.nonzero_part(obs)),
+        obs=write(buffer.obs, inputs.flat(obs)),
         action=write(buffer.action, action),
         phi=write(buffer.phi, phi),
         size=jnp.minimum(buffer.size + jnp.sum(keep), capacity),
     )
 
 
-def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
+def train(key: jax.Array, settings: Settings, env: Scavenger | None = None):
     """The whole reference protocol for one seed: returns (params, head, losses [iterations]).
 
     jit- and vmap-able over keys (seeds).
@@ -166,7 +173,7 @@ def train(key: jax.Array, settings: Settings, env: EnvParams | None = None):
 
 
 def train_together(
-    key: jax.Array, settings: Settings, dims: tuple[int, ...], env: EnvParams | None = None
+    key: jax.Array, settings: Settings, dims: tuple[int, ...], env: Scavenger | None = None
 ) -> list[tuple]:
     """`train` for several feature dimensions c at once, on one stream of data: per c in
     `dims`, (params, head, losses), each what `train` gives for that c alone (the same keys:
@@ -175,8 +182,9 @@ def train_together(
     jit- and vmap-able over keys (seeds).
     """
     s = settings
-    env = env or EnvParams(episode_length=s.episode_length)
-    nets = [model(dim, s.hidden) for dim in dims]
+    env = env or Scavenger(episode_length=s.episode_length)
+    inputs = env.inputs()
+    nets = [model(dim, s.hidden, inputs) for dim in dims]
     tasks = jnp.asarray(TRAIN_TASKS)
     per_iteration = 2 * s.episodes_per_iteration * env.num_objects  # at most 2 x pickups
     capacity = s.fill_iterations * per_iteration
@@ -185,11 +193,11 @@ def train_together(
         init_learner(net, key_init, env.obs_shape, dim, len(tasks), s.learning_rate)
         for net, dim in zip(nets, dims, strict=True)
     ]
-    inputs = jax.eval_shape(scavenger.nonzero_part, jax.ShapeDtypeStruct(env.obs_shape, jnp.uint8))
+    kept = jax.eval_shape(inputs.flat, jax.ShapeDtypeStruct(env.obs_shape, jnp.uint8))
     buffer = Buffer(
-        obs=jnp.zeros((capacity, *inputs.shape), jnp.uint8),
+        obs=jnp.zeros((capacity, *kept.shape), jnp.uint8),
         action=jnp.zeros((capacity,), jnp.int32),
-        phi=jnp.zeros((capacity, env.num_types), jnp.float32),
+        phi=jnp.zeros((capacity, env.num_features), jnp.float32),
         size=jnp.zeros((), jnp.int32),
     )
 
@@ -197,7 +205,8 @@ def train_together(
         learners, buffer = carry
         key_collect, key_keep, key_train = jax.random.split(key, 3)
         if fill:
-            buffer = add(buffer, key_keep, *collect(key_collect, env, s.episodes_per_iteration))
+            data = collect(key_collect, env, s.episodes_per_iteration)
+            buffer = add(buffer, key_keep, *data, inputs=inputs)
 
         def train_step(net, learner, key):
             idx = jax.random.randint(key, (s.batch_size,), 0, jnp.maximum(buffer.size, 1))
@@ -228,7 +237,7 @@ def train_together(
     ]
 
 
-def heldout_regression_error(net, params, key: jax.Array, w, env: EnvParams, episodes: int = 100):
+def heldout_regression_error(net, params, key: jax.Array, w, env: Scavenger, episodes: int = 100):
     """How well phi_tilde explains a task it was not trained on: fresh balanced random-policy
     data, the least-squares fit of r = phi . w on phi_tilde (paper Exp. 9), and its mean
     squared error and fraction of unexplained variance on those transitions."""
@@ -320,7 +329,7 @@ def load_model(path: str) -> FeatureModel:
         shapes = jax.eval_shape(
             lambda: jax.vmap(net.init, in_axes=(0, None))(
                 jax.random.split(jax.random.key(0), meta["num_seeds"]),
-                jnp.zeros(EnvParams().obs_shape),
+                jnp.zeros(DEFAULT_INPUTS.obs_shape),
             )
         )
         checkpointer = ocp.StandardCheckpointer()

@@ -8,9 +8,11 @@ vectors w_p of its policies [P_i, D] and the network's shape. The library's psi
 concatenates its members' along the policy axis, so GPI runs over the union.
 
 Metadata keys: `version`, `num_features`, `feature` (the feature definition,
-e.g. "phi": the environment's true features), `env` (EnvParams fields),
-`num_seeds`, and per member `policies`, `hidden`, `num_actions`, `budget`
-(episodes and episode length), `seeds` and `source` (the run directory).
+e.g. "phi": the environment's true features), `env` (the evaluation environment: its
+`name` and `kwargs`, as `sfagents.envs.make` takes them, and its `episode_length`), `num_seeds`,
+and per member `policies`, `hidden`, `torso`, `num_actions`, `budget` (episodes and episode
+length), `seeds` and `source` (the run directory). Version 1 libraries (Scavenger's fields
+under `env`) still load.
 """
 
 from __future__ import annotations
@@ -29,10 +31,11 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from sfagents import actor, gpi, networks
-from sfagents.envs.scavenger import EnvParams
+from sfagents import actor, envs, gpi, networks
+from sfagents.envs.base import Environment, EnvParams
+from sfagents.envs.scavenger import Scavenger
 
-VERSION = 1
+VERSION = 2
 
 
 class LibraryError(ValueError):
@@ -48,12 +51,15 @@ class Member(NamedTuple):
 
 
 class Library(NamedTuple):
-    """Attributes: members: tuple of `Member`; feature: str; env: `EnvParams`; num_seeds: int."""
+    """Attributes: members: tuple of `Member`; feature: str; env: the `Environment` its
+    policies are evaluated in; num_seeds: int; env_name: the name `envs.make` builds it by."""
 
     members: tuple
     feature: str
-    env: EnvParams
+    env: Environment
     num_seeds: int
+    env_name: str = "scavenger"
+    env_kwargs: dict | None = None  # None: the environment's own fields (`Environment.spec`)
 
     @property
     def policies(self) -> np.ndarray:
@@ -65,22 +71,45 @@ class Library(NamedTuple):
         return int(self.members[0].policies.shape[1])
 
 
-def _net(member: Member) -> networks.SFNetwork:
+def network(member: Member, env: Environment) -> networks.SFNetwork:
+    """The SF network of `member`, reading `env`'s observations."""
     P, D = member.policies.shape
-    return networks.SFNetwork(P, member.info["num_actions"], D, tuple(member.info["hidden"]))
-
-
-def make_member(params, policies, hidden, num_actions=4, **info) -> Member:
-    return Member(
-        params=params,
-        policies=np.asarray(policies, np.float32),
-        info={"hidden": list(hidden), "num_actions": num_actions, **info},
+    return networks.SFNetwork(
+        env.inputs(),
+        P,
+        member.info["num_actions"],
+        D,
+        tuple(member.info["hidden"]),
+        member.info.get("torso", "mlp"),
     )
 
 
-def create(member: Member, env: EnvParams, feature: str = "phi") -> Library:
+def make_member(params, policies, hidden, num_actions=4, torso="mlp", **info) -> Member:
+    return Member(
+        params=params,
+        policies=np.asarray(policies, np.float32),
+        info={"hidden": list(hidden), "torso": torso, "num_actions": num_actions, **info},
+    )
+
+
+def create(
+    member: Member,
+    env: Environment,
+    feature: str = "phi",
+    env_name: str = "scavenger",
+    env_kwargs: dict | None = None,
+) -> Library:
+    """A library of one member, evaluated in `env`, which `envs.make(env_name, env_kwargs)`
+    rebuilds when it is loaded."""
     num_seeds = jax.tree.leaves(member.params)[0].shape[0]
-    return Library(members=(member,), feature=feature, env=env, num_seeds=num_seeds)
+    return Library(
+        members=(member,),
+        feature=feature,
+        env=env,
+        num_seeds=num_seeds,
+        env_name=env_name,
+        env_kwargs=env_kwargs,
+    )
 
 
 def add(library: Library, other: Library | Member) -> Library:
@@ -108,8 +137,11 @@ def add(library: Library, other: Library | Member) -> Library:
 
 
 def psi(library: Library, obs: jax.Array) -> jax.Array:
-    """The library's SFs for one seed's params: obs [..., 11, 11, C] -> [S, ..., P, A, D]."""
-    outs = [jax.vmap(_net(m).apply, in_axes=(0, None))(m.params, obs) for m in library.members]
+    """The library's SFs for every seed: obs [..., *obs_shape] -> [S, ..., P, A, D]."""
+    outs = [
+        jax.vmap(network(m, library.env).apply, in_axes=(0, None))(m.params, obs)
+        for m in library.members
+    ]
     return jnp.concatenate(outs, axis=-3)
 
 
@@ -130,21 +162,23 @@ def evaluate(
     tasks,
     key: jax.Array,
     num_episodes: int,
-    env: EnvParams | None = None,
+    env: Environment | None = None,
     env_reward: bool = False,
+    env_params: EnvParams | None = None,
 ) -> np.ndarray:
     """Greedy GPI episodes for each task w (reward phi . w), for every seed.
 
     Args:
       tasks: [K, D] (or one w [D]). num_episodes: episodes per task and seed.
-      env: environment settings (default: the library's, with 50-step episodes).
+      env: the environment (default: the library's evaluation environment).
       env_reward: score with the environment's own reward (e.g. "more
         abundant") instead of phi . w: GPI with a fixed w on another task.
+      env_params: the environment's data (default: its default params).
 
     Returns:
       returns: float [S, K, num_episodes].
     """
-    run, args = evaluation(library, tasks, key, num_episodes, env, env_reward)
+    run, args = evaluation(library, tasks, key, num_episodes, env, env_reward, env_params)
     return np.asarray(run(*args))
 
 
@@ -153,39 +187,43 @@ def evaluation(
     tasks,
     key: jax.Array,
     num_episodes: int,
-    env: EnvParams | None = None,
+    env: Environment | None = None,
     env_reward: bool = False,
+    env_params: EnvParams | None = None,
 ) -> tuple[Callable, tuple]:
     """`evaluate`'s program and its arguments, uncalled: `run(*args)` is its returns (so
-    several can compile side by side first, `compilation.side_by_side`)."""
-    tasks = np.asarray(check_tasks(library, tasks))
-    env = env or EnvParams(**{**_env_dict(library.env), "episode_length": 50})
-    nets = tuple(_net(m) for m in library.members)
-    run = _evaluation_program(nets, env, num_episodes, env_reward, tasks.tobytes(), tasks.shape)
+    several can compile side by side first, `compilation.side_by_side`). The tasks and
+    the environment's params are arguments: another task runs the same program."""
+    tasks = check_tasks(library, tasks)
+    env = env or library.env
+    env_params = env.default_params() if env_params is None else env_params
+    nets = tuple(network(m, library.env) for m in library.members)
+    run = _evaluation_program(nets, env, num_episodes, env_reward)
     params = [m.params for m in library.members]
-    return run, (params, jax.random.split(key, library.num_seeds))
+    return run, (params, jax.random.split(key, library.num_seeds), tasks, env_params)
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluation_program(nets, env, num_episodes, env_reward, tasks_bytes, tasks_shape):
+def _evaluation_program(nets, env, num_episodes, env_reward):
     """`evaluation`'s jitted program, one per network layout and evaluation: libraries of
     the same shapes (Fig. 6A's Pi12 and Pi34) share it, and so its compilation."""
-    tasks = jnp.asarray(np.frombuffer(tasks_bytes, np.float32).reshape(tasks_shape))
 
-    def one_seed(params_list, key):
+    def one_seed(params_list, key, tasks, env_params):
         def gpi_return(w, key):
             def policy(obs, _):
                 out = [net.apply(p, obs) for p, net in zip(params_list, nets, strict=True)]
                 return gpi.gpi_action(jnp.concatenate(out, axis=-3), w), ()
 
-            return actor.evaluate(policy, env, key, num_episodes, w=None if env_reward else w)
+            return actor.evaluate(
+                policy, env, env_params, key, num_episodes, w=None if env_reward else w
+            )
 
         # The tasks share the seed's parameters: one batch of K x N episodes (plain matmuls).
         return jax.vmap(gpi_return)(tasks, jax.random.split(key, tasks.shape[0]))
 
-    def gpi_returns(params, keys):
+    def gpi_returns(params, keys, tasks, env_params):
         # Seeds one after another (their parameters differ; a vmap would batch the matmuls).
-        return jax.lax.map(lambda a: one_seed(*a), (params, keys))
+        return jax.lax.map(lambda a: one_seed(*a, tasks, env_params), (params, keys))
 
     return jax.jit(gpi_returns)
 
@@ -255,17 +293,6 @@ def _load_spec(spec: str) -> Library:
 # -- disk ----------------------------------------------------------------------------------
 
 
-def _env_dict(env: EnvParams) -> dict:
-    return {
-        "episode_length": env.episode_length,
-        "num_objects": env.num_objects,
-        "num_types": env.num_types,
-        "respawn": env.respawn,
-        "task": env.task,
-        "w": list(env.w),
-    }
-
-
 def save(path: str, library: Library) -> None:
     """Writes the library to `path` via a temporary directory and renames.
 
@@ -288,7 +315,7 @@ def save(path: str, library: Library) -> None:
             "feature": library.feature,
             "num_features": library.num_features,
             "num_seeds": library.num_seeds,
-            "env": _env_dict(library.env),
+            "env": _env_meta(library),
             "members": [{"policies": m.policies.tolist(), **m.info} for m in library.members],
         }
         with open(os.path.join(tmp, "metadata.json"), "w") as f:
@@ -330,7 +357,7 @@ def load(path: str) -> Library:
     try:
         with open(meta_path) as f:
             meta = json.load(f)
-        env = EnvParams(**{**meta["env"], "w": tuple(meta["env"]["w"])})
+        env_name, env_kwargs, env = _environment(meta)
         if not meta["members"]:
             raise ValueError("metadata.json lists no members")
         members = []
@@ -340,7 +367,7 @@ def load(path: str) -> Library:
             policies = np.asarray(info.pop("policies"), np.float32)
             member = make_member(None, policies, **info)
             shapes = jax.eval_shape(
-                lambda member=member: jax.vmap(_net(member).init, in_axes=(0, None))(
+                lambda member=member: jax.vmap(network(member, env).init, in_axes=(0, None))(
                     jax.random.split(jax.random.key(0), meta["num_seeds"]),
                     jnp.zeros(env.obs_shape),
                 )
@@ -359,5 +386,31 @@ def load(path: str) -> Library:
             f"library {path!r} is corrupt: {type(error).__name__}: {first[0] if first else ''}"
         ) from None
     return Library(
-        members=tuple(members), feature=meta["feature"], env=env, num_seeds=meta["num_seeds"]
+        members=tuple(members),
+        feature=meta["feature"],
+        env=env,
+        num_seeds=meta["num_seeds"],
+        env_name=env_name,
+        env_kwargs=env_kwargs,
     )
+
+
+def _env_meta(library: Library) -> dict:
+    kwargs = library.env_kwargs
+    if kwargs is None:
+        kwargs = {k: v for k, v in library.env.spec().items() if k != "episode_length"}
+    return {
+        "name": library.env_name,
+        "kwargs": kwargs,
+        "episode_length": library.env.episode_length,
+    }
+
+
+def _environment(meta: dict) -> tuple[str, dict | None, Environment]:
+    """The evaluation environment metadata.json describes (either version)."""
+    if meta.get("version", 1) == 1:  # Scavenger's fields, a static w, 50-step evaluation
+        fields = {k: v for k, v in meta["env"].items() if k not in ("w", "episode_length")}
+        return "scavenger", fields, Scavenger(**fields, episode_length=50)
+    env = meta["env"]
+    made = envs.make(env["name"], env["kwargs"]).with_episode_length(env["episode_length"])
+    return env["name"], env["kwargs"], made

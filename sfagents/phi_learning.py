@@ -24,7 +24,7 @@ import numpy as np
 
 from sfagents import compilation, feature_learning, metrics, parallel, train
 from sfagents import config as config_lib
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs.scavenger import Scavenger
 
 
 def model_path(c, workdir: str) -> str:
@@ -114,7 +114,7 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
             jax.vmap(lambda seed: feature_learning.train_together(jax.random.key(seed), s, todo)),
             out_shardings=per_seed,
         )
-        env = EnvParams(episode_length=s.episode_length)
+        env = Scavenger(episode_length=s.episode_length)
         heldout = [_heldout(feature_learning.model(dim, s.hidden), env) for dim in todo]
         shapes = jax.eval_shape(regress, seeds)  # with its out_shardings
         compilation.side_by_side(
@@ -135,7 +135,7 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
     return [feature_learning.read_metadata(p) for p in paths]
 
 
-def _heldout(net, env: EnvParams):
+def _heldout(net, env: Scavenger):
     """The held-out w3 regression error of a model, per seed (seeds vmapped)."""
 
     def heldout_error(params, seed):

@@ -19,7 +19,7 @@ def sf_td_error(
     Args:
       psi_tm1: [A, D]; psi(s_{t-1}, .). a_tm1: int []. phi_t: [D].
       psi_t: [A, D]; psi(s_t, .). a_t: int []; the bootstrap action.
-      gamma: discount.
+      gamma: discount of this transition (0 where s_t is terminal).
 
     Returns:
       delta: [D].
@@ -31,7 +31,8 @@ def sf_td_error(
 def sf_control_td_error(
     psi_tm1: jax.Array, a_tm1: jax.Array, phi_t: jax.Array, psi_t: jax.Array, w: jax.Array, gamma
 ) -> jax.Array:
-    """The SF agent's control target (SPEC section 2): a' = argmax_a psi_t[a] . w, first on ties.
+    """The SF agent's control target (protocol section 2): a' = argmax_a psi_t[a] . w, first
+    on ties.
 
     Args: as `sf_td_error`, with w [D] the policy's own task vector in place of a_t.
 

@@ -54,9 +54,9 @@ def single_network(path: str, field: str, num_features: int) -> library.Member:
 
 def make_omega(s: Settings) -> Agent:
     """omega over the SF library at `s.omega_library`."""
-    member = single_network(s.omega_library, "omega.library", s.env.num_types)
+    member = single_network(s.omega_library, "omega.library", s.env.num_features)
     return omega.make(
-        s.env.obs_shape,
+        s.env.inputs(),
         member.params,
         member.policies,
         member.info["hidden"],
@@ -64,6 +64,9 @@ def make_omega(s: Settings) -> Agent:
         until_pickup=s.omega_until_pickup,
         hidden=s.hidden,
         gamma=s.discount,
+        num_actions=s.env.num_actions,
+        library_torso=member.info.get("torso", "mlp"),
+        torso=s.torso,
     )
 
 
@@ -71,9 +74,16 @@ def make_sf(s: Settings) -> Agent:
     """SFs of the true phi, or of a learned phi_tilde (`sf.features`). GPI is evaluated on
     env.w when it has the features' dimension, else on the first policy's w."""
     features = feature_learning.load_model(s.sf_features) if s.sf_features else None
-    eval_w = s.env.w if len(s.env.w) == len(s.policies[0]) else s.policies[0]
+    eval_w = s.w if len(s.w) == len(s.policies[0]) else s.policies[0]
     return sf.make(
-        s.env.obs_shape, s.policies, eval_w, hidden=s.hidden, gamma=s.discount, features=features
+        s.env.inputs(),
+        s.policies,
+        eval_w,
+        num_actions=s.env.num_actions,
+        hidden=s.hidden,
+        gamma=s.discount,
+        features=features,
+        torso=s.torso,
     )
 
 
@@ -81,22 +91,26 @@ def make_regress_w(s: Settings) -> Agent:
     """Task inference over the SF library at `s.regress_w_library`, on the true phi or on a
     learned phi_tilde (`regress_w.features`, the model the library's SFs were learned on)."""
     model = feature_learning.load_model(s.regress_w_features) if s.regress_w_features else None
-    dim = model.dim if model else s.env.num_types
+    dim = model.dim if model else s.env.num_features
     member = single_network(s.regress_w_library, "regress_w.library", dim)
     return regress_w.make(
-        s.env.obs_shape,
+        s.env.inputs(),
         member.params,
         member.policies,
         member.info["hidden"],
         estimator=s.regress_w_estimator,
         features=model,
         feature_params=model.params if model else None,
+        num_actions=s.env.num_actions,
+        library_torso=member.info.get("torso", "mlp"),
     )
 
 
 # Agent name -> constructor from settings. One explicit table; no importlib.
 AGENTS: dict[str, Callable[[Settings], Agent]] = {
-    "dqn": lambda s: dqn.make(s.env.obs_shape, hidden=s.hidden, gamma=s.discount),
+    "dqn": lambda s: dqn.make(
+        s.env.inputs(), s.env.num_actions, hidden=s.hidden, gamma=s.discount, torso=s.torso
+    ),
     "omega": make_omega,
     "regress_w": make_regress_w,
     "sf": lambda s: make_sf(s),
@@ -235,6 +249,11 @@ class Trainer:
         self._chunk = jax.jit(self._chunk_fn, donate_argnums=0)
         per_seed = parallel.per_seed(self.mesh)
         self._hypers = {k: parallel.put(v, per_seed) for k, v in self.slots.hypers.items()}
+        # The environment's data (the task vector w) is an argument of every program, so
+        # runs on other tasks share their compiled programs.
+        self._env_params = jax.tree.map(
+            lambda x: parallel.put(np.asarray(x), parallel.replicated(self.mesh)), s.env_params
+        )
         # A prefix of the state's tree: every leaf of `seeds` is split over the seeds axis.
         self._state_shardings = TrainState(
             seeds=per_seed,
@@ -243,16 +262,16 @@ class Trainer:
         )
         self._init = jax.jit(self._init_fn, out_shardings=self._state_shardings)
         final_jit = compilation.jit_once if s.final_eval_unoptimised else jax.jit
-        self._final = final_jit(jax.vmap(self._final_one))
+        self._final = final_jit(jax.vmap(self._final_one, in_axes=(0, 0, 0, None)))
 
     # -- state -----------------------------------------------------------------------------
-    def _init_seed(self, seed: jax.Array, index: jax.Array) -> SeedState:
+    def _init_seed(self, seed: jax.Array, index: jax.Array, env_params) -> SeedState:
         s, agent = self.settings, self.agent
         key_learner, key_actor, key_run = jax.random.split(jax.random.key(seed), 3)
-        actor_state = actor.init(agent, s.env, s.num_envs, key_actor)
+        actor_state = actor.init(agent, s.env, env_params, s.num_envs, key_actor)
         example = None  # one transition's shapes, for the replay buffer only
         if s.learner.replay_capacity > 0:
-            example = self._example_transition(key_learner, actor_state, key_run, index)
+            example = self._example_transition(key_learner, actor_state, key_run, index, env_params)
         return SeedState(
             learner=learner.init(agent, s.learner, key_learner, example, index),
             actor=actor_state,
@@ -260,7 +279,7 @@ class Trainer:
             ema=jnp.zeros((), jnp.float32),
         )
 
-    def _example_transition(self, key_learner, actor_state, key_run, index):
+    def _example_transition(self, key_learner, actor_state, key_run, index, env_params):
         """One unbatched transition of zeros (the replay buffer's item), from the shapes
         of a one-step rollout (traced, never run)."""
         s, agent = self.settings, self.agent
@@ -268,6 +287,7 @@ class Trainer:
             lambda: actor.rollout(
                 agent,
                 s.env,
+                env_params,
                 agent.init_params(key_learner, index),
                 actor_state,
                 key_run,
@@ -278,9 +298,9 @@ class Trainer:
         )
         return jax.tree.map(lambda x: jnp.zeros(x.shape[2:], x.dtype), example)
 
-    def _init_fn(self, seeds: jax.Array, index: jax.Array) -> TrainState:
+    def _init_fn(self, seeds: jax.Array, index: jax.Array, env_params) -> TrainState:
         return TrainState(
-            seeds=jax.vmap(self._init_seed)(seeds, index),
+            seeds=jax.vmap(self._init_seed, in_axes=(0, 0, None))(seeds, index, env_params),
             env_steps=jnp.zeros((), jnp.int32),
             num_evals=jnp.zeros((), jnp.int32),
         )
@@ -290,9 +310,13 @@ class Trainer:
         where it lives, so it also builds a state that spans processes."""
         return self._init(*self._init_args())
 
-    def _init_args(self) -> tuple[jax.Array, jax.Array]:
+    def _init_args(self) -> tuple:
         per_seed = parallel.per_seed(self.mesh)
-        return parallel.put(self.slots.seed, per_seed), parallel.put(self.slots.index, per_seed)
+        return (
+            parallel.put(self.slots.seed, per_seed),
+            parallel.put(self.slots.index, per_seed),
+            self._env_params,
+        )
 
     def precompile(self, extra: list[tuple[Callable, tuple]] = ()) -> None:
         """Compiles the run's programs (init, chunk, and the final evaluation unless
@@ -304,13 +328,13 @@ class Trainer:
         """
         args = self._init_args()
         state = jax.eval_shape(self._init, *args)  # shapes with the init's out_shardings
-        programs = [(self._chunk, (state, self._hypers)), (self._init, args)]
+        programs = [(self._chunk, (state, self._hypers, self._env_params)), (self._init, args)]
         if self.settings.final_eval_episodes > 0:
             programs.append((self._final, (state.seeds.learner.params, *self._final_args())))
         compilation.side_by_side(programs + list(extra))
 
     # -- the chunk -------------------------------------------------------------------------
-    def _seed_chunk(self, seed: SeedState, env_steps: jax.Array, hypers: dict):
+    def _seed_chunk(self, seed: SeedState, env_steps: jax.Array, hypers: dict, env_params):
         s, agent = self.settings, self.agent
         cfg = s.learner._replace(
             learning_rate=hypers.get("learner.learning_rate", s.learner.learning_rate)
@@ -324,7 +348,7 @@ class Trainer:
             k, t = inputs
             key_roll, key_update = jax.random.split(k)
             actor_state, transitions, stats = actor.rollout(
-                agent, s.env, learner_state.params, actor_state, key_roll, t, T, epsilon
+                agent, s.env, env_params, learner_state.params, actor_state, key_roll, t, T, epsilon
             )
             batch = jax.tree.map(lambda x: x.reshape(T * E, *x.shape[2:]), transitions)
             learner_state, m = learner.update(agent, cfg, learner_state, batch, key_update)
@@ -334,7 +358,7 @@ class Trainer:
         (learner_state, actor_state), (learned, stats) = jax.lax.scan(
             iteration, (seed.learner, seed.actor), (jax.random.split(key_train, U), clock)
         )
-        returns = self._evaluate(learner_state.params, key_eval, s.eval_episodes)
+        returns = self._evaluate(learner_state.params, key_eval, s.eval_episodes, env_params)
         ema = ema_update(seed.ema, returns)
         episodes = jnp.sum(stats.episodes)
         row = {
@@ -345,13 +369,14 @@ class Trainer:
         }
         return SeedState(learner=learner_state, actor=actor_state, key=key, ema=ema), row
 
-    def _evaluate(self, params, key: jax.Array, num_episodes: int) -> jax.Array:
+    def _evaluate(self, params, key: jax.Array, num_episodes: int, env_params) -> jax.Array:
         """Greedy episodes of one seed's agent on fresh environments: returns [num_episodes]."""
         agent = self.agent
         key_eval, key_extra = jax.random.split(key)
         return actor.evaluate(
             lambda obs, extra: agent.act_greedy(params, extra, obs),
             self.settings.eval_env,
+            env_params,
             key_eval,
             num_episodes,
             policy_state=agent.init_extra(key_extra, num_episodes),
@@ -367,21 +392,23 @@ class Trainer:
         returns = self._final(state.seeds.learner.params, *self._final_args())
         return parallel.to_host(returns)
 
-    def _final_args(self) -> tuple[jax.Array, jax.Array]:
+    def _final_args(self) -> tuple:
         per_seed = parallel.per_seed(self.mesh)
-        return parallel.put(self.slots.final_seed, per_seed), parallel.put(
-            self.slots.index, per_seed
+        return (
+            parallel.put(self.slots.final_seed, per_seed),
+            parallel.put(self.slots.index, per_seed),
+            self._env_params,
         )
 
-    def _final_one(self, params, base: jax.Array, i: jax.Array) -> jax.Array:
+    def _final_one(self, params, base: jax.Array, i: jax.Array, env_params) -> jax.Array:
         key = jax.random.fold_in(jax.random.key(base), i)
-        return self._evaluate(params, key, self.settings.final_eval_episodes)
+        return self._evaluate(params, key, self.settings.final_eval_episodes, env_params)
 
-    def _chunk_fn(self, state: TrainState, hypers: dict):
+    def _chunk_fn(self, state: TrainState, hypers: dict, env_params):
         self.num_traces += 1  # runs at trace time only: counts compilations
         seeds, row = in_groups(
-            lambda seeds, hypers: jax.vmap(self._seed_chunk, in_axes=(0, None, 0))(
-                seeds, state.env_steps, hypers
+            lambda seeds, hypers: jax.vmap(self._seed_chunk, in_axes=(0, None, 0, None))(
+                seeds, state.env_steps, hypers, env_params
             ),
             (state.seeds, hypers),
             self.mesh.size,
@@ -393,7 +420,7 @@ class Trainer:
 
     def chunk(self, state: TrainState) -> tuple[TrainState, dict]:
         """One evaluation interval of training for every slot; donates `state`."""
-        return self._chunk(state, self._hypers)
+        return self._chunk(state, self._hypers, self._env_params)
 
 
 # -- the run -------------------------------------------------------------------------------
@@ -568,12 +595,15 @@ def export_sf_library(s: Settings, params: PyTree, workdir: str) -> None:
         params["sf"],
         s.policies,
         s.hidden,
+        num_actions=s.env.num_actions,
+        torso=s.torso,
         budget={"episodes": s.num_episodes, "episode_length": s.env.episode_length},
         seeds=list(range(s.seed, s.seed + s.num_seeds)),
         source=os.path.abspath(workdir),
     )
     feature = f"phi_tilde:{os.path.abspath(s.sf_features)}" if s.sf_features else "phi"
-    library.save(os.path.join(workdir, "library"), library.create(member, s.env, feature))
+    lib = library.create(member, s.eval_env, feature, s.env_name, s.env_kwargs)
+    library.save(os.path.join(workdir, "library"), lib)
 
 
 FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
@@ -585,7 +615,9 @@ def fixed_w_evaluation(s: Settings) -> tuple[Callable, tuple]:
     episodes per library seed."""
     lib = library.load(s.omega_library)
     key = jax.random.fold_in(jax.random.key(s.seed), 7)
-    return library.evaluation(lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True)
+    return library.evaluation(
+        lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True, env_params=s.env_params
+    )
 
 
 def export_fixed_w(s: Settings, params: PyTree, workdir: str) -> None:

@@ -7,7 +7,10 @@ import pytest
 
 from sfagents import learner
 from sfagents.agents import dqn
+from sfagents.envs.scavenger import Scavenger
 from sfagents.types import Transition
+
+INPUTS = Scavenger().inputs()
 
 
 @pytest.mark.parametrize(
@@ -19,18 +22,21 @@ from sfagents.types import Transition
     ],
 )
 def test_td_error_hand_computed(q_tm1, a, r, q_t, expected):
-    td = jax.jit(dqn.q_learning_td)(jnp.array(q_tm1), a, r, jnp.array(q_t), 0.9)
+    td = jax.jit(dqn.q_learning_td)(jnp.array(q_tm1), a, r, 0.9, jnp.array(q_t))
     np.testing.assert_allclose(td, expected, rtol=1e-6)
+    # A terminal s_t (discount 0) does not bootstrap: the target is r alone.
+    td = jax.jit(dqn.q_learning_td)(jnp.array(q_tm1), a, r, 0.0, jnp.array(q_t))
+    np.testing.assert_allclose(td, r - q_tm1[a], rtol=1e-6)
 
 
 def test_td_error_vmaps_and_stops_gradient_through_target():
     q_tm1 = jnp.array([[1.0, 2.0], [0.0, 1.0]])
     q_t = jnp.array([[3.0, 0.0], [1.0, 2.0]])
-    td = jax.vmap(dqn.q_learning_td, in_axes=(0, 0, 0, 0, None))(
-        q_tm1, jnp.array([1, 0]), jnp.array([0.0, 1.0]), q_t, 0.5
+    td = jax.vmap(dqn.q_learning_td)(
+        q_tm1, jnp.array([1, 0]), jnp.array([0.0, 1.0]), jnp.array([0.5, 0.5]), q_t
     )
     np.testing.assert_allclose(td, [0.5 * 3.0 - 2.0, 1.0 + 0.5 * 2.0 - 0.0])
-    grad_target = jax.grad(lambda qt: dqn.q_learning_td(q_tm1[0], 1, 0.0, qt, 0.9))(q_t[0])
+    grad_target = jax.grad(lambda qt: dqn.q_learning_td(q_tm1[0], 1, 0.0, 0.9, qt))(q_t[0])
     np.testing.assert_array_equal(grad_target, 0.0)
 
 
@@ -52,22 +58,24 @@ def _batch(key, size=10):
         reward_t=jax.random.choice(k3, jnp.array([-1.0, 0.0, 1.0]), (size,)),
         phi_t=jnp.zeros((size, 2)),
         obs_t=(jax.random.uniform(k4, (size, 11, 11, 4)) < 0.1).astype(jnp.float32),
+        terminated_t=jnp.arange(size) % 3 == 0,
     )
 
 
 def test_loss_is_half_sum_of_squared_td_errors():
-    agent = dqn.make((11, 11, 4))
+    agent = dqn.make(INPUTS)
     params = agent.init_params(jax.random.key(0))
     batch = _batch(jax.random.key(1))
-    net = dqn.networks.MLP(num_outputs=4)
+    net = dqn.networks.MLP(INPUTS, num_outputs=4)
     q_tm1, q_t = net.apply(params, batch.obs_tm1), net.apply(params, batch.obs_t)
-    td = batch.reward_t + 0.9 * q_t.max(-1) - q_tm1[jnp.arange(10), batch.action_tm1]
+    gamma_t = np.where(batch.terminated_t, 0.0, 0.9)  # terminal s_t: no bootstrap
+    td = batch.reward_t + gamma_t * q_t.max(-1) - q_tm1[jnp.arange(10), batch.action_tm1]
     loss, _ = agent.loss(params, params, batch)
     np.testing.assert_allclose(loss, 0.5 * np.sum(np.square(td)), rtol=1e-5)
 
 
 def test_learner_step_reduces_loss_on_a_fixed_batch():
-    agent = dqn.make((11, 11, 4))
+    agent = dqn.make(INPUTS)
     cfg = learner.LearnerConfig(learning_rate=1e-3)
     batch = _batch(jax.random.key(2))
     example = jax.tree.map(lambda x: x[0], batch)
@@ -87,7 +95,7 @@ def _tree_equal(a, b):
 
 
 def test_target_network_is_copied_every_period_and_replay_waits_for_min_size():
-    agent = dqn.make((11, 11, 4))
+    agent = dqn.make(INPUTS)
     cfg = learner.LearnerConfig(
         learning_rate=1e-3,
         target_period=3,

@@ -17,7 +17,7 @@ import pytest
 from spec_reference import nonzero_inputs
 
 from sfagents import feature_learning as fl
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs.scavenger import Scavenger
 
 ARENA, CHANNELS, A = 11, 4, 4
 OBS_SHAPE = (ARENA, ARENA, CHANNELS)
@@ -26,7 +26,7 @@ SPEC_MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0]])  # UP, DOWN, LEFT, RIG
 # Small protocol used by the `train` tests (compiled once per module, shared by fixtures).
 TINY = fl.Settings(dim=2, iterations=12, fill_iterations=8, min_size=200)
 # The reference data stream (100-step episodes, 10 per iteration), shared to compile once.
-DATA_ENV = EnvParams(episode_length=TINY.episode_length)
+DATA_ENV = Scavenger(episode_length=TINY.episode_length)
 _collect = jax.jit(fl.collect, static_argnums=(1, 2))
 
 
@@ -468,7 +468,7 @@ def _expected_buffer_sizes(key, s: fl.Settings):
     Mirrors train's key derivation (key -> (init, loop); loop -> one key per iteration;
     each -> (collect, keep, train)), so that the gate can be checked iteration by iteration.
     """
-    env = EnvParams(episode_length=s.episode_length)
+    env = Scavenger(episode_length=s.episode_length)
     capacity = s.fill_iterations * 2 * s.episodes_per_iteration * env.num_objects
     collect = _collect
     keep = jax.jit(fl.balanced_keep)
@@ -574,7 +574,7 @@ def _oracle_params(dim, scale=40.0):
     return net, jax.tree.map(jnp.asarray, {"params": new})
 
 
-HELDOUT_ENV = EnvParams(episode_length=50)
+HELDOUT_ENV = Scavenger(episode_length=50)
 
 
 @functools.cache

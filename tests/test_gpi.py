@@ -20,6 +20,7 @@ import pytest
 
 from sfagents import gpi, networks, successor_features
 from sfagents.agents import sf
+from sfagents.envs.scavenger import Scavenger
 from sfagents.types import Transition
 
 GAMMA = 0.9
@@ -448,12 +449,13 @@ def test_sampled_sf_td_policy_evaluation_approaches_the_linear_solve():
 
 
 def test_sf_agent_loss_equals_independent_sum_of_half_squared_td_errors():
-    obs_shape, hidden = (11, 11, 4), (8, 16)
+    inputs, hidden = Scavenger().inputs(), (8, 16)
+    obs_shape = inputs.obs_shape
     W = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, -1.0]], np.float32)
-    agent = sf.make(obs_shape, W, eval_w=[1.0, 1.0], num_actions=4, hidden=hidden, gamma=GAMMA)
+    agent = sf.make(inputs, W, eval_w=[1.0, 1.0], num_actions=4, hidden=hidden, gamma=GAMMA)
     params = agent.init_params(jax.random.key(0))
     target_params = agent.init_params(jax.random.key(1))
-    net = networks.SFNetwork(3, 4, 2, hidden)
+    net = networks.SFNetwork(inputs, 3, 4, 2, hidden)
     # The agent's parameters are the network's, and the task vectors as data.
     assert jax.tree.structure(params["sf"]) == jax.tree.structure(
         net.init(jax.random.key(0), jnp.zeros(obs_shape))
@@ -469,6 +471,7 @@ def test_sf_agent_loss_equals_independent_sum_of_half_squared_td_errors():
         reward_t=f32(rng.normal(size=B)),
         phi_t=f32(rng.integers(-1, 2, size=(B, 2))),
         obs_t=f32(rng.uniform(size=(B, *obs_shape))),
+        terminated_t=jnp.arange(B) == 4,
         extra=jnp.asarray(p, jnp.int32),
     )
     psi_tm1 = np.asarray(net.apply(params["sf"], batch.obs_tm1), np.float64)  # [B, P, A, D]
@@ -480,7 +483,8 @@ def test_sf_agent_loss_equals_independent_sum_of_half_squared_td_errors():
         for i in range(B):
             a_next = int(np.argmax(psi_t[i, p[i]] @ W[p[i]]))
             bootstrap.append(a_next)
-            delta = phi[i] + GAMMA * psi_t[i, p[i], a_next] - psi_tm1[i, p[i], a[i]]
+            gamma = 0.0 if i == 4 else GAMMA  # s_t of example 4 is terminal: no bootstrap
+            delta = phi[i] + gamma * psi_t[i, p[i], a_next] - psi_tm1[i, p[i], a[i]]
             total += 0.5 * np.sum(delta**2)
         return total, bootstrap
 

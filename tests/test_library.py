@@ -19,16 +19,17 @@ import pytest
 from compiles import Compiles
 
 from sfagents import compilation, library, networks
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs.scavenger import Scavenger
 from sfagents.library import LibraryError
 
 HIDDEN = (8, 16)
 NUM_ACTIONS = 4
-OBS_SHAPE = EnvParams().obs_shape  # (11, 11, 4)
+INPUTS = Scavenger().inputs()
+OBS_SHAPE = INPUTS.obs_shape  # (11, 11, 4)
 
 
 def make_params(key, num_policies, num_features=2, num_seeds=2):
-    net = networks.SFNetwork(num_policies, NUM_ACTIONS, num_features, HIDDEN)
+    net = networks.SFNetwork(INPUTS, num_policies, NUM_ACTIONS, num_features, HIDDEN)
     keys = jax.random.split(key, num_seeds)
     return jax.vmap(net.init, in_axes=(0, None))(keys, jnp.zeros(OBS_SHAPE))
 
@@ -41,13 +42,13 @@ def make_member(seed, policies, num_seeds=2, **info):
 
 def tiny_library(env=None, feature="phi"):
     member = make_member(0, [[1, 0], [0, 1]], budget=[20, 40], seeds=[0, 1], source="runs/a")
-    return library.create(member, env or EnvParams(), feature=feature)
+    return library.create(member, env or Scavenger(), feature=feature)
 
 
 def member_psi(member, obs):
     """The member's network output seed by seed: [S, B, P, A, D]."""
     P, D = member.policies.shape
-    net = networks.SFNetwork(P, NUM_ACTIONS, D, HIDDEN)
+    net = networks.SFNetwork(INPUTS, P, NUM_ACTIONS, D, HIDDEN)
     seeds = jax.tree.leaves(member.params)[0].shape[0]
     return np.stack(
         [net.apply(jax.tree.map(lambda x, s=s: x[s], member.params), obs) for s in range(seeds)]
@@ -80,8 +81,8 @@ def assert_same_library(loaded, expected):
 @pytest.mark.parametrize(
     "env, feature",
     [
-        (EnvParams(), "phi"),
-        (EnvParams(episode_length=40, num_objects=7, respawn=True, w=(0.5, -2.0)), "phi_tilde"),
+        (Scavenger(), "phi"),
+        (Scavenger(episode_length=40, num_objects=7, respawn=True), "phi_tilde"),
     ],
 )
 def test_save_load_round_trip(tmp_path, env, feature):
@@ -92,6 +93,7 @@ def test_save_load_round_trip(tmp_path, env, feature):
     assert_same_library(loaded, lib)
     assert loaded.members[0].info == {
         "hidden": list(HIDDEN),
+        "torso": "mlp",
         "num_actions": NUM_ACTIONS,
         "budget": [20, 40],
         "seeds": [0, 1],
@@ -99,6 +101,31 @@ def test_save_load_round_trip(tmp_path, env, feature):
     }
     obs = random_obs(0)
     np.testing.assert_array_equal(library.psi(loaded, obs), library.psi(lib, obs))
+
+
+def test_a_version_1_library_loads_with_scavenger_and_50_step_evaluation(tmp_path):
+    """Libraries saved before the environment protocol kept Scavenger's fields (and a static
+    w) under "env", the training episode length among them; they evaluate on 50 steps."""
+    root = str(tmp_path / "lib")
+    lib = tiny_library(Scavenger(episode_length=50, num_objects=7))
+    library.save(root, lib)
+
+    def to_v1(meta):
+        meta["version"] = 1
+        meta["env"] = {
+            "episode_length": 40,
+            "num_objects": 7,
+            "num_types": 2,
+            "respawn": False,
+            "task": "linear",
+            "w": [1.0, -1.0],
+        }
+
+    _edit_metadata(os.path.join(root, "metadata.json"), to_v1)
+    loaded = library.load(root)
+    assert loaded.env == Scavenger(episode_length=50, num_objects=7)
+    assert loaded.env_name == "scavenger"
+    assert_same_library(loaded, lib)
 
 
 # -- add -----------------------------------------------------------------------------------
@@ -158,7 +185,7 @@ def test_select_rejects_bad_indices(picks):
 
 def test_load_grown_takes_paths_with_policy_picks(tmp_path):
     library.save(str(tmp_path / "a"), tiny_library())
-    library.save(str(tmp_path / "b"), library.create(make_member(1, [[1, 1]]), EnvParams()))
+    library.save(str(tmp_path / "b"), library.create(make_member(1, [[1, 1]]), Scavenger()))
     a, b = str(tmp_path / "a"), str(tmp_path / "b")
     grown = library.load_grown([f"{b}", f"{a}[1]", f"{a}[0]"])
     np.testing.assert_array_equal(grown.policies, [[1, 1], [0, 1], [1, 0]])
@@ -217,7 +244,7 @@ def test_evaluate_shape_and_gpi_over_duplicates_is_unchanged():
 def test_libraries_of_the_same_shapes_share_one_evaluation_program():
     """Fig. 6A's Pi12 and Pi34: one compilation for both, each scored on its own networks."""
     a = tiny_library()
-    b = library.create(make_member(3, [[1, 1], [-1, 1]]), EnvParams())
+    b = library.create(make_member(3, [[1, 1], [-1, 1]]), Scavenger())
     tasks, key = [[1.0, -1.0], [0.0, 1.0]], jax.random.key(5)
     programs = [library.evaluation(lib, tasks, key, num_episodes=6) for lib in (a, b)]
     assert programs[0][0] is programs[1][0]
@@ -226,8 +253,13 @@ def test_libraries_of_the_same_shapes_share_one_evaluation_program():
     assert compiled.count == 1
     returns_a, returns_b = (np.asarray(run(*args)) for run, args in programs)
     assert not np.array_equal(returns_a, returns_b)  # the networks are data, not constants
-    other_tasks = library.evaluation(a, [[1.0, 0.0], [0.0, 1.0]], key, num_episodes=6)[0]
-    assert other_tasks is not programs[0][0]
+    # So are the tasks: other tasks run the same program, compiled once, to other returns.
+    run, args = library.evaluation(a, [[1.0, 0.0], [0.0, 1.0]], key, num_episodes=6)
+    assert run is programs[0][0]
+    with Compiles() as compiled:
+        other_returns = np.asarray(run(*args))
+    assert compiled.count == 0
+    assert not np.array_equal(other_returns, returns_a)
 
 
 @pytest.mark.parametrize("tasks", [[1.0, 0.0, 0.0], [1.0], [[1.0, 0.0, 1.0]], [[[1.0, 0.0]]]])
@@ -285,7 +317,10 @@ CORRUPTIONS = {
         os.path.join(root, "metadata.json"), lambda m: m.pop("members")
     ),
     "metadata with a bad env": lambda root: _edit_metadata(
-        os.path.join(root, "metadata.json"), lambda m: m["env"].update(w=[1.0, 2.0, 3.0])
+        os.path.join(root, "metadata.json"), lambda m: m["env"]["kwargs"].update(task="bogus")
+    ),
+    "metadata with an unknown env": lambda root: _edit_metadata(
+        os.path.join(root, "metadata.json"), lambda m: m["env"].update(name="no_such_env")
     ),
     "garbage over the member's array data": lambda root: _garbage(
         _largest_file(os.path.join(root, "members", "0"))

@@ -20,16 +20,18 @@ from configs import omega as omega_config
 from sfagents import actor, compilation, config, gpi, learner, networks, train
 from sfagents.agents import dqn, omega
 from sfagents.envs import wrappers
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs.scavenger import Scavenger
 from sfagents.types import Transition
 
-ENV = EnvParams()
+ENV = Scavenger()
+PARAMS = ENV.default_params()
+INPUTS = ENV.inputs()
 OBS_SHAPE = ENV.obs_shape
 POLICIES = np.array([[1.0, 0.0], [0.0, 1.0]], np.float32)
 LIB_HIDDEN = (64, 128)
 LIB_SEEDS = 2
 GAMMA = 0.9
-SF_NET = networks.SFNetwork(2, 4, 2, LIB_HIDDEN)
+SF_NET = networks.SFNetwork(INPUTS, 2, 4, 2, LIB_HIDDEN)
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +42,7 @@ def library_params():
 
 def make_agent(library_params, hold_steps=1, until_pickup=False):
     return omega.make(
-        OBS_SHAPE,
+        INPUTS,
         library_params,
         POLICIES,
         LIB_HIDDEN,
@@ -50,7 +52,7 @@ def make_agent(library_params, hold_steps=1, until_pickup=False):
 
 
 def observations(seed, n, env=ENV):
-    return wrappers.reset(jax.random.key(seed), env, (n,)).obs
+    return wrappers.reset(jax.random.key(seed), env, env.default_params(), (n,)).obs
 
 
 def np_q(q_params, obs):
@@ -94,7 +96,7 @@ def test_preferences_order_and_eight_q_outputs(library_params):
     assert shapes["Dense_1"]["kernel"] == (64, 128)
     assert shapes["Dense_2"]["kernel"] == (128, 8) and shapes["Dense_2"]["bias"] == (8,)
     obs = observations(0, 3)
-    q = networks.MLP((64, 128), 8).apply(params["q"], obs)
+    q = networks.MLP(INPUTS, (64, 128), 8).apply(params["q"], obs)
     assert q.shape == (3, 8)
     np.testing.assert_allclose(q, np_q(params["q"], obs), rtol=1e-4, atol=1e-5)
 
@@ -153,8 +155,8 @@ def drive(agent, params, num_steps, epsilon, E=4, phi_override=None, seed=0):
     """act / env step / observe for `num_steps`; returns the choices, ends and keys."""
     act = jax.jit(agent.act)
     observe = jax.jit(agent.observe)
-    step = jax.jit(lambda k, s, a: wrappers.step(k, s, a, ENV, jnp.zeros((), bool)))
-    env = wrappers.reset(jax.random.key(seed), ENV, (E,))
+    step = jax.jit(lambda k, s, a: wrappers.step(k, s, a, ENV, PARAMS, jnp.zeros((), bool)))
+    env = wrappers.reset(jax.random.key(seed), ENV, PARAMS, (E,))
     state = agent.init_extra(jax.random.key(1), E)
     choices, ends, keys, obs_seen = [], [], [], []
     for t in range(num_steps):
@@ -254,6 +256,7 @@ def hand_batch(q_params):
         reward_t=jnp.array([1.0, 0.0, -1.0, 0.0]),
         phi_t=jnp.asarray(phi),
         obs_t=obs_t,
+        terminated_t=jnp.zeros(4, bool),
         extra=omega.OptionRecord(choice=jnp.asarray(choice), ends=jnp.asarray(ends)),
     )
     return batch, choice, np_q(q_params, obs_tm1), q_t
@@ -285,9 +288,12 @@ def test_until_pickup_loss_ends_the_option_on_a_pickup(library_params):
 
 
 def rollout(agent, params, env, seed, E=8, T=50, epsilon=1.0):
-    state = actor.init(agent, env, E, jax.random.key(seed))
+    env_params = env.default_params()
+    state = actor.init(agent, env, env_params, E, jax.random.key(seed))
     run = jax.jit(
-        lambda p, s, k: actor.rollout(agent, env, p, s, k, jnp.zeros((), jnp.int32), T, epsilon)
+        lambda p, s, k: actor.rollout(
+            agent, env, env_params, p, s, k, jnp.zeros((), jnp.int32), T, epsilon
+        )
     )
     return run(params, state, jax.random.key(seed + 1))[1]
 
@@ -295,7 +301,7 @@ def rollout(agent, params, env, seed, E=8, T=50, epsilon=1.0):
 def test_hold_one_loss_is_q_learning_over_choices(library_params):
     agent = make_agent(library_params, hold_steps=1)
     params = agent.init_params(jax.random.key(8), 1)
-    env = EnvParams(task="more_abundant")
+    env = Scavenger(task="more_abundant")
     transitions = rollout(agent, params, env, 40, E=4, T=20, epsilon=0.5)
     batch = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), transitions)
     assert np.asarray(batch.extra.ends).all()
@@ -320,7 +326,7 @@ def test_hold_one_loss_is_q_learning_over_choices(library_params):
 def test_rollout_rewards_follow_the_more_abundant_rule(library_params):
     agent = make_agent(library_params, hold_steps=1)
     params = agent.init_params(jax.random.key(10), 0)
-    env = EnvParams(task="more_abundant")
+    env = Scavenger(task="more_abundant")
     tr = jax.tree.map(np.asarray, rollout(agent, params, env, 50, E=16, T=100, epsilon=1.0))
     counts_before = tr.obs_tm1[..., :2].sum(axis=(-3, -2))  # [T, E, 2]: objects per type
     counts_after = tr.obs_t[..., :2].sum(axis=(-3, -2))
@@ -332,7 +338,7 @@ def test_rollout_rewards_follow_the_more_abundant_rule(library_params):
     picked = tr.phi_t.sum(-1) > 0
     assert picked.sum() >= 10
     assert set(np.unique(tr.reward_t[picked])) == {-1.0, 1.0}
-    linear = tr.phi_t @ np.asarray(env.w, np.float32)
+    linear = tr.phi_t @ np.asarray(PARAMS.w, np.float32)
     assert (tr.reward_t != linear).any()  # not phi . w for the (unused) linear w
 
 
@@ -352,7 +358,7 @@ def test_learner_update_leaves_frozen_params(library_params, grad_into_frozen):
         agent = agent._replace(loss=loss)
     cfg = learner.LearnerConfig()
     params = agent.init_params(jax.random.key(12), 0)
-    env = EnvParams(task="more_abundant")
+    env = Scavenger(task="more_abundant")
     batch = jax.tree.map(
         lambda x: x.reshape(-1, *x.shape[2:]), rollout(agent, params, env, 60, E=5, T=2)
     )
@@ -431,7 +437,7 @@ def test_omega_run_end_to_end(sf_library, tmp_path):
     )
     assert out.returncode == 0, out.stderr[-2000:]
     config = json.loads((run / "config.json").read_text())
-    assert config["agent"] == "omega" and config["env"]["task"] == "more_abundant"
+    assert config["agent"] == "omega" and config["env"]["kwargs"]["task"] == "more_abundant"
     assert config["omega"]["hold_steps"] == 1 and config["omega"]["until_pickup"] is False
     results = json.loads((run / "results.json").read_text())
     assert all_finite(results)

@@ -31,10 +31,13 @@ from spec_reference import (  # noqa: I001
     reference_obs,
 )
 
-from sfagents.envs import scavenger
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs import base, scavenger, task_params
+from sfagents.envs.base import EnvParams
+from sfagents.envs.scavenger import Scavenger
+from sfagents.types import Inputs
 
-DEFAULT = EnvParams()  # linear, w = (1, -1), 10 objects, 50 steps, no respawn
+ENV = Scavenger()  # linear, 10 objects, 50 steps, no respawn
+DEFAULT = ENV.default_params()  # w = (1, -1)
 
 
 def type_counts(grid, num_types=2) -> np.ndarray:
@@ -43,24 +46,30 @@ def type_counts(grid, num_types=2) -> np.ndarray:
     return np.stack([(grid == k + 1).sum(axis=(-2, -1)) for k in range(num_types)], axis=-1)
 
 
+def assert_trees_equal(actual, expected):
+    """Leaf-wise exact equality of two pytrees."""
+    jax.tree.map(np.testing.assert_array_equal, actual, expected)
+
+
 def stack(trees):
     """Stacks a list of pytrees along a new leading axis."""
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
 @functools.cache
-def jitted_step(params: EnvParams, batched: bool):
-    """`scavenger.step` with `params` closed over, jitted (and vmapped if `batched`)."""
-    fn = lambda key, state, action: scavenger.step(key, state, action, params)
+def jitted_step(env: Scavenger, batched: bool):
+    """`scavenger.step` with `env` closed over, jitted (and vmapped over all but the params
+    if `batched`): (key, state, action, params) -> (obs, state, TimeStep)."""
+    fn = lambda key, state, action, params: scavenger.step(key, state, action, env, params)
     if batched:
-        fn = jax.vmap(fn)
+        fn = jax.vmap(fn, in_axes=(0, 0, 0, None))
     return jax.jit(fn)
 
 
 @functools.cache
-def jitted_reset(params: EnvParams, batched: bool):
-    """`scavenger.reset` with `params` closed over, jitted (and vmapped if `batched`)."""
-    fn = lambda key: scavenger.reset(key, params)
+def jitted_reset(env: Scavenger, batched: bool):
+    """`scavenger.reset` with `env` closed over, jitted (and vmapped if `batched`)."""
+    fn = lambda key: scavenger.reset(key, env)
     if batched:
         fn = jax.vmap(fn)
     return jax.jit(fn)
@@ -180,13 +189,18 @@ TRUNCATION_CASES = (
     Case("t49_blocked_still_counts", (1, 5), _SCENERY, LEFT, (1, 5), None, 0.0, t=49),
 )
 
+# (env, params, cases); the two linear tables share one env (one program), w is data.
 TABLES = {
-    "moves": (DEFAULT, MOVE_CASES),
-    "pickups": (DEFAULT, PICKUP_CASES),
-    "linear_w_a": (EnvParams(w=(0.3, -0.7)), _linear_cases((0.3, -0.7))),
-    "linear_w_b": (EnvParams(w=(-2.5, 4.0)), _linear_cases((-2.5, 4.0))),
-    "more_abundant": (EnvParams(task="more_abundant"), ABUNDANT_CASES),
-    "truncation": (DEFAULT, TRUNCATION_CASES),
+    "moves": (ENV, DEFAULT, MOVE_CASES),
+    "pickups": (ENV, DEFAULT, PICKUP_CASES),
+    "linear_w_a": (ENV, task_params(ENV, (0.3, -0.7)), _linear_cases((0.3, -0.7))),
+    "linear_w_b": (
+        ENV,
+        EnvParams(w=jnp.asarray((-2.5, 4.0), jnp.float32)),
+        _linear_cases((-2.5, 4.0)),
+    ),
+    "more_abundant": (Scavenger(task="more_abundant"), DEFAULT, ABUNDANT_CASES),
+    "truncation": (ENV, DEFAULT, TRUNCATION_CASES),
 }
 
 
@@ -195,26 +209,26 @@ def run_table(table: str, mode: str):
     """Runs every case of a table once: one jitted call per case, or one vmapped batch.
 
     Returns:
-      A list, per case, of (state_before, obs, state_after, reward, phi, done)
-      as numpy values.
+      A list, per case, of (state_before, obs, state_after, TimeStep) as numpy values.
     """
-    params, cases = TABLES[table]
-    states = [make_state(c.agent, c.objects, c.t, params.num_types) for c in cases]
+    env, params, cases = TABLES[table]
+    states = [make_state(c.agent, c.objects, c.t, env.num_types) for c in cases]
     actions = jnp.asarray([c.action for c in cases], jnp.int32)
     keys = jax.random.split(jax.random.key(0), len(cases))
     if mode == "jit":
-        fn = jitted_step(params, batched=False)
-        outs = [fn(keys[i], states[i], actions[i]) for i in range(len(cases))]
+        fn = jitted_step(env, batched=False)
+        outs = [fn(keys[i], states[i], actions[i], params) for i in range(len(cases))]
         outs = [jax.device_get(o) for o in outs]
     else:
-        batch = jax.device_get(jitted_step(params, batched=True)(keys, stack(states), actions))
+        fn = jitted_step(env, batched=True)
+        batch = jax.device_get(fn(keys, stack(states), actions, params))
         outs = [jax.tree.map(lambda x, i=i: x[i], batch) for i in range(len(cases))]
     return [(jax.device_get(s), *o) for s, o in zip(states, outs, strict=True)]
 
 
 def table_params(table):
     """pytest parameters (table, index, mode) for every case of a table."""
-    _, cases = TABLES[table]
+    _, _, cases = TABLES[table]
     return [
         pytest.param(table, i, mode, id=f"{table}-{c.name}-{mode}")
         for i, c in enumerate(cases)
@@ -224,14 +238,18 @@ def table_params(table):
 
 def check_case(table, index, mode):
     """Asserts every hand-computed consequence of one step case."""
-    params, cases = TABLES[table]
+    env, _, cases = TABLES[table]
     case = cases[index]
-    before, obs, after, reward, phi, done = run_table(table, mode)[index]
-    d = params.num_types
+    before, obs, after, ts = run_table(table, mode)[index]
+    reward, phi = ts.reward, ts.phi
+    d = env.num_types
 
     np.testing.assert_array_equal(after.agent, case.agent_after)
     assert after.t == case.t + 1
-    assert done == (case.t + 1 >= params.episode_length)
+    assert ts.truncated.dtype == np.bool_ and ts.terminated.dtype == np.bool_
+    assert ts.truncated == (case.t + 1 >= env.episode_length)
+    assert not ts.terminated  # Scavenger never terminates
+    assert reward.dtype == np.float32
 
     expected_phi = np.zeros(d, np.float32)
     expected_grid = np.array(before.grid)
@@ -279,14 +297,15 @@ def test_more_abundant_reward(table, index, mode):
 
 @pytest.mark.parametrize("table, index, mode", table_params("truncation"))
 def test_truncation(table, index, mode):
-    """done is false before episode_length and true on the step that reaches it."""
+    """truncated is false before episode_length and true on the step that reaches it."""
     check_case(table, index, mode)
 
 
 def test_more_abundant_reward_function_three_types():
     """With three types the collected type must be >= every other type's count."""
-    params = EnvParams(task="more_abundant", num_types=3, w=(0.0, 0.0, 0.0))
-    fn = jax.jit(lambda phi, counts: scavenger.reward(phi, counts, params))
+    env = Scavenger(task="more_abundant", num_types=3)
+    w = jnp.zeros(3, jnp.float32)  # not used by this task
+    fn = jax.jit(lambda phi, counts: scavenger.reward(phi, counts, env, w))
     eye = np.eye(3, dtype=np.float32)
     cases = [  # (collected type, counts before, expected)
         (0, (3, 1, 2), 1.0),
@@ -302,22 +321,25 @@ def test_more_abundant_reward_function_three_types():
 
 
 def test_episode_truncates_after_episode_length_steps():
-    """Stepping from reset, done is false for the first L - 1 steps and true at step L."""
+    """Stepping from reset, truncated is false for the first L - 1 steps and true at step L;
+    terminated is never set."""
     length = 7
-    params = EnvParams(episode_length=length)
+    env = Scavenger(episode_length=length)
+    params = env.default_params()
 
     @jax.jit
     def episode(key):
-        _, state = scavenger.reset(key, params)
+        _, state = scavenger.reset(key, env)
 
         def body(state, action):
-            _, state, _, _, done = scavenger.step(key, state, action, params)
-            return state, (done, state.t)
+            _, state, ts = scavenger.step(key, state, action, env, params)
+            return state, (ts.truncated, ts.terminated, state.t)
 
         return jax.lax.scan(body, state, jnp.arange(length) % 4)[1]
 
-    done, t = jax.device_get(episode(jax.random.key(3)))
+    done, terminated, t = jax.device_get(episode(jax.random.key(3)))
     np.testing.assert_array_equal(done, [False] * (length - 1) + [True])
+    np.testing.assert_array_equal(terminated, [False] * length)
     np.testing.assert_array_equal(t, np.arange(1, length + 1))
 
 
@@ -337,9 +359,10 @@ def _full_grid_objects(empty):
 
 
 @functools.cache
-def _respawn_many_keys(params: EnvParams):
-    """One state, one action, many keys: jit(vmap over keys) of `scavenger.step`."""
-    fn = lambda key, state, action: scavenger.step(key, state, action, params)
+def _respawn_many_keys(env: Scavenger):
+    """One state, one action, many keys: jit(vmap over keys) of `scavenger.step` (w = (1, -1))."""
+    params = env.default_params()
+    fn = lambda key, state, action: scavenger.step(key, state, action, env, params)
     return jax.jit(jax.vmap(fn, in_axes=(0, None, None)))
 
 
@@ -360,12 +383,13 @@ def test_respawn_never_on_agent_object_or_wall(free_cells):
     """
     num_keys = 2000
     objects = _full_grid_objects(empty=set(free_cells))
-    params = EnvParams(respawn=True, num_objects=len(objects))
+    env = Scavenger(respawn=True, num_objects=len(objects))
     state = make_state((4, 4), objects)
     kind_at_target = (4 + 5) % 2
-    fn = _respawn_many_keys(params)
+    fn = _respawn_many_keys(env)
     keys = jax.random.split(jax.random.key(1), num_keys)
-    _, after, reward, phi, _ = jax.device_get(fn(keys, state, jnp.int32(UP)))
+    _, after, ts = jax.device_get(fn(keys, state, jnp.int32(UP)))
+    reward, phi = ts.reward, ts.phi
 
     np.testing.assert_array_equal(after.agent, np.broadcast_to([4, 5], (num_keys, 2)))
     np.testing.assert_array_equal(phi, np.broadcast_to(np.eye(2)[kind_at_target], (num_keys, 2)))
@@ -397,11 +421,12 @@ def test_respawn_without_pickup_adds_nothing():
     """With respawn on, a step that collects nothing (here a bump into x = 0) adds nothing."""
     num_keys = 2000
     objects = _full_grid_objects(empty={(1, 5), (9, 9)})
-    params = EnvParams(respawn=True, num_objects=len(objects))
+    env = Scavenger(respawn=True, num_objects=len(objects))
     state = make_state((1, 5), objects)
-    fn = _respawn_many_keys(params)
+    fn = _respawn_many_keys(env)
     keys = jax.random.split(jax.random.key(2), num_keys)
-    _, after, reward, phi, _ = jax.device_get(fn(keys, state, jnp.int32(LEFT)))
+    _, after, ts = jax.device_get(fn(keys, state, jnp.int32(LEFT)))
+    reward, phi = ts.reward, ts.phi
     shape = (num_keys, ARENA, ARENA)
     np.testing.assert_array_equal(after.grid, np.broadcast_to(state.grid, shape))
     np.testing.assert_array_equal(after.counts, np.broadcast_to(state.counts, (num_keys, 2)))
@@ -411,11 +436,11 @@ def test_respawn_without_pickup_adds_nothing():
 def test_no_respawn_pickup_removes_object_for_every_key():
     """Reference protocol: a pickup leaves one object fewer, whatever the key."""
     objects = _full_grid_objects(empty={(4, 4), (9, 9)})
-    params = EnvParams(respawn=False, num_objects=len(objects))
+    env = Scavenger(respawn=False, num_objects=len(objects))
     state = make_state((4, 4), objects)
-    fn = _respawn_many_keys(params)
+    fn = _respawn_many_keys(env)
     keys = jax.random.split(jax.random.key(3), 64)
-    _, after, _, _, _ = jax.device_get(fn(keys, state, jnp.int32(UP)))
+    _, after, _ = jax.device_get(fn(keys, state, jnp.int32(UP)))
     expected = np.array(state.grid)
     expected[4, 5] = 0
     np.testing.assert_array_equal(after.grid, np.broadcast_to(expected, (64, ARENA, ARENA)))
@@ -433,9 +458,10 @@ def test_observation_is_egocentric(agent):
     objects = (((5, 2), 1), ((2, 9), 0), ((9, 9), 1), ((1, 10), 0))
     objects = tuple(o for o in objects if o[0] != agent)
     state = make_state(agent, objects)
-    obs = np.asarray(jax.jit(lambda s: scavenger.observe(s, DEFAULT))(state))
+    obs = np.asarray(jax.jit(lambda s: scavenger.observe(s, ENV))(state))
+    np.testing.assert_array_equal(jax.jit(ENV.observe)(state), obs)  # the method, the same
     assert obs.dtype == np.float32
-    assert obs.shape == (11, 11, 4) == DEFAULT.obs_shape
+    assert obs.shape == (11, 11, 4) == ENV.obs_shape
     ax, ay = agent
     for (x, y), kind in objects:
         i, j = (x - ax) % 11, (y - ay) % 11
@@ -460,31 +486,32 @@ def test_nonzero_inputs_are_the_entries_some_state_sets(num_types):
     """Over many random states, the observation entries ever nonzero are exactly
     the spec's `nonzero_inputs`: none outside it is ever set, and every one inside it is set
     somewhere; `nonzero_part` cuts out exactly those, in order."""
-    params = EnvParams(num_types=num_types, w=(1.0,) * num_types, respawn=True)
+    env = Scavenger(num_types=num_types, respawn=True)
+    params = task_params(env, (1.0,) * num_types)
     n = 3000
     keys = jax.random.split(jax.random.key(7), 2)
-    obs0, states = jax.vmap(scavenger.reset, in_axes=(0, None))(
-        jax.random.split(keys[0], n), params
-    )
+    obs0, states = jax.vmap(lambda k: scavenger.reset(k, env))(jax.random.split(keys[0], n))
     actions = jax.random.randint(keys[1], (n,), 0, 4)
-    after = jax.vmap(scavenger.step, in_axes=(None, 0, 0, None))(keys[1], states, actions, params)
+    after = jax.vmap(lambda s, a: scavenger.step(keys[1], s, a, env, params))(states, actions)
     obs = np.concatenate([obs0, after[0]])
     ever = np.flatnonzero(obs.reshape(len(obs), -1).any(axis=0))
-    rows = nonzero_inputs(params.num_channels)
+    rows = nonzero_inputs(env.num_channels)
     np.testing.assert_array_equal(ever, rows)
-    assert len(rows) == 1 + 120 * (params.num_channels - 1)
-    agent_at_origin = params.num_types  # flat index of [0, 0, agent channel]
+    assert len(rows) == 1 + 120 * (env.num_channels - 1)
+    agent_at_origin = env.num_types  # flat index of [0, 0, agent channel]
     assert (obs.reshape(len(obs), -1)[:, agent_at_origin] == 1.0).all()
     # nonzero_part cuts out the same entries in the same order, here on values that are not
     # an observation's, so that any entry out of place shows
-    noise = jax.random.uniform(jax.random.key(1), (3, 2, *params.obs_shape))
+    noise = jax.random.uniform(jax.random.key(1), (3, 2, *env.obs_shape))
     np.testing.assert_array_equal(scavenger.nonzero_part(noise), noise.reshape(3, 2, -1)[..., rows])
+    # ... and it is what the env tells the networks to read
+    np.testing.assert_array_equal(env.inputs().flat(noise), noise.reshape(3, 2, -1)[..., rows])
 
 
 def test_observation_hand_example():
     """A fully hand-placed check: agent (3, 7), type-1 object at (5, 2) -> obs[2, 6, 1]."""
     state = make_state((3, 7), (((5, 2), 1),))
-    obs = np.asarray(scavenger.observe(state, DEFAULT))
+    obs = np.asarray(scavenger.observe(state, ENV))
     assert obs[2, 6, 1] == 1.0
     assert obs[..., 1].sum() == 1.0 and obs[..., 0].sum() == 0.0
     assert obs[8, 3, 3] == 1.0  # the wall cell (0, 10): ((0 - 3) % 11, (10 - 7) % 11)
@@ -493,40 +520,146 @@ def test_observation_hand_example():
 
 
 # --------------------------------------------------------------------------
-# EnvParams validation.
+# The environment protocol: settings, their validation, the params (w as data).
 # --------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        pytest.param({"w": (1.0,)}, r"EnvParams\.w=\(1\.0,\).*length", id="w_too_short"),
-        pytest.param({"w": (1.0, 2.0, 3.0)}, r"EnvParams\.w=\(1\.0, 2\.0, 3\.0\)", id="w_too_long"),
-        pytest.param({"task": "fetch"}, r"EnvParams\.task='fetch'", id="unknown_task"),
-        pytest.param({"num_objects": 100}, r"EnvParams\.num_objects=100\b", id="too_many_100"),
-        pytest.param({"num_objects": 150}, r"EnvParams\.num_objects=150\b", id="too_many_150"),
-        pytest.param({"episode_length": 0}, r"EnvParams\.episode_length=0\b", id="length_zero"),
-        pytest.param({"episode_length": -5}, r"EnvParams\.episode_length=-5\b", id="length_neg"),
+        pytest.param({"task": "fetch"}, r"Scavenger\.task='fetch'", id="unknown_task"),
+        pytest.param({"num_objects": 100}, r"Scavenger\.num_objects=100\b", id="too_many_100"),
+        pytest.param({"num_objects": 150}, r"Scavenger\.num_objects=150\b", id="too_many_150"),
+        pytest.param({"episode_length": 0}, r"Scavenger\.episode_length=0\b", id="length_zero"),
+        pytest.param({"episode_length": -5}, r"Scavenger\.episode_length=-5\b", id="length_neg"),
     ],
 )
-def test_env_params_validation(kwargs, match):
+def test_env_validation(kwargs, match):
     """Invalid settings raise ValueError naming the field and the value."""
     with pytest.raises(ValueError, match=match):
-        EnvParams(**kwargs)
+        Scavenger(**kwargs)
+    if "episode_length" in kwargs:  # the protocol's replace validates too
+        with pytest.raises(ValueError, match=match):
+            ENV.with_episode_length(kwargs["episode_length"])
 
 
-def test_env_params_valid_edges_are_hashable():
-    """The boundaries 99 objects and episode_length 1 are valid; params hash (static args)."""
-    params = EnvParams(num_objects=99, episode_length=1, w=[2, -1])
-    assert params.w == (2.0, -1.0)
-    assert hash(params) == hash(EnvParams(num_objects=99, episode_length=1, w=(2.0, -1.0)))
+@pytest.mark.parametrize(
+    "w, field, match",
+    [
+        pytest.param((1.0,), "w", r"^w=\[1\.0\] is invalid: allowed 2 numbers", id="w_too_short"),
+        pytest.param(
+            (1.0, 2.0, 3.0), "w", r"^w=\[1\.0, 2\.0, 3\.0\] is invalid: allowed 2", id="w_too_long"
+        ),
+        pytest.param((1.0, np.nan), "w", r"^w=\[1\.0, nan\] is invalid: .*finite", id="w_nan"),
+        pytest.param((np.inf, 0.0), "w", r"^w=\[inf, 0\.0\] is invalid: .*finite", id="w_inf"),
+        pytest.param(("a", "b"), "w", r"^w=\('a', 'b'\) is invalid: .*2 numbers", id="w_text"),
+        pytest.param((1.0,), "tasks[3]", r"^tasks\[3\]=\[1\.0\] is invalid", id="named_field"),
+    ],
+)
+def test_task_params_validation(w, field, match):
+    """A task vector of the wrong length, or not finite, or not numbers: ValueError naming
+    the field (`w` unless told) and the value."""
+    with pytest.raises(ValueError, match=match):
+        task_params(ENV, w, field)
+
+
+def test_task_params_and_default_params():
+    """Default w: the paper's w3 = (1, -1) for two types, ones otherwise; `task_params`
+    gives float32 [D] from any sequence of numbers (ints included)."""
+    w = DEFAULT.w
+    assert isinstance(DEFAULT, EnvParams) and w.dtype == jnp.float32 and w.shape == (2,)
+    np.testing.assert_array_equal(w, [1.0, -1.0])
+    for num_types in (1, 3):
+        w = Scavenger(num_types=num_types).default_params().w
+        assert w.dtype == jnp.float32
+        np.testing.assert_array_equal(w, np.ones(num_types))
+    params = task_params(ENV, [2, -1])
+    assert params.w.dtype == jnp.float32 and params.w.shape == (2,)
+    np.testing.assert_array_equal(params.w, [2.0, -1.0])
+
+
+def test_env_valid_edges_are_hashable():
+    """The boundaries 99 objects and episode_length 1 are valid; environments are static
+    arguments: equal settings give equal, equally hashed environments (numpy scalars and
+    bools normalised or equal), other settings another one; `spec` is their JSON."""
+    env = Scavenger(num_objects=99, episode_length=1)
+    same = Scavenger(num_objects=np.int64(99), episode_length=1, respawn=np.bool_(False))
+    assert same.respawn is False
+    assert env == same and hash(env) == hash(same)
+    assert env != Scavenger(num_objects=98, episode_length=1)
+    assert env != Scavenger(num_objects=99, episode_length=1, respawn=True)
+    assert len({env, same, Scavenger(num_objects=99, episode_length=1)}) == 1
+    spec = same.spec()
+    assert spec == {
+        "episode_length": 1,
+        "num_objects": 99,
+        "num_types": 2,
+        "respawn": False,
+        "task": "linear",
+    }
+    assert type(spec["num_objects"]) is int
+    assert Scavenger(**spec) == env
+    assert ENV.with_episode_length(40) == Scavenger(episode_length=40)
+
+
+def test_protocol_attributes():
+    """The protocol's attributes, from the settings."""
+    for env in (ENV, Scavenger(num_types=3, respawn=True, task="more_abundant")):
+        assert isinstance(env, base.Environment)
+        d = env.num_types
+        assert env.num_actions == scavenger.NUM_ACTIONS == 4
+        assert env.num_features == d and env.num_channels == d + 2
+        assert env.obs_shape == (11, 11, d + 2)
+        assert env.fixed_horizon is True
+        assert env.step_uses_key is env.respawn
+        assert env.inputs() == Inputs(env.obs_shape, scavenger.nonzero_part)
+        assert env.inputs().keep is scavenger.nonzero_part
+        assert env.default_params().w.shape == (d,)
+
+
+def test_methods_are_the_module_functions():
+    """`env.reset` / `env.step` / `env.observe` give what the module functions give, respawn
+    (the step's key) included."""
+    env = Scavenger(respawn=True, num_objects=60)
+    params = task_params(env, (0.5, 2.0))
+    key_reset, key_step = jax.random.split(jax.random.key(11))
+    obs, state = jax.jit(env.reset)(key_reset, params)
+    assert_trees_equal((obs, state), jax.jit(lambda k: scavenger.reset(k, env))(key_reset))
+    np.testing.assert_array_equal(env.observe(state), obs)
+    method = jax.jit(env.step)
+    function = jax.jit(lambda k, s, a: scavenger.step(k, s, a, env, params))
+    actions = jnp.arange(8, dtype=jnp.int32) % 4
+    keys = jax.random.split(key_step, 8)
+    for key, action in zip(keys, actions, strict=True):
+        by_method = method(key, state, action, params)
+        assert_trees_equal(by_method, function(key, state, action))
+        assert isinstance(by_method[2], base.TimeStep)
+        state = by_method[1]
+
+
+def test_task_vector_is_data_one_program_for_every_w():
+    """w lives in the params: a jitted function of (state, params) closing over the env
+    traces once for every w, and each call's reward is that w's phi . w."""
+    traces = []
+
+    @jax.jit
+    def rewards(state, params):
+        traces.append(None)  # runs at trace time only
+        steps = [ENV.step(jax.random.key(0), state, jnp.int32(a), params) for a in (UP, RIGHT)]
+        return jnp.stack([ts.reward for _, _, ts in steps])
+
+    state = make_state((2, 2), (((2, 3), 0), ((3, 2), 1)))  # UP: type 0, RIGHT: type 1
+    for w in ((1.0, -1.0), (0.3, -0.7), (-2.5, 4.0), (0.0, 0.0)):
+        np.testing.assert_array_equal(rewards(state, task_params(ENV, w)), np.float32(w))
+    np.testing.assert_array_equal(rewards(state, DEFAULT), [1.0, -1.0])
+    assert len(traces) == 1
 
 
 def test_reset_with_99_objects_fills_every_cell_but_the_agents():
     """With 99 objects the agent gets the one walkable cell left."""
-    params = EnvParams(num_objects=99)
+    env = Scavenger(num_objects=99)
     keys = jax.random.split(jax.random.key(4), 16)
-    _, state = jax.device_get(jitted_reset(params, batched=True)(keys))
+    _, state = jax.device_get(jitted_reset(env, batched=True)(keys))
     occupied = state.grid > 0
     occupied[np.arange(16), state.agent[:, 0], state.agent[:, 1]] = True
     np.testing.assert_array_equal(occupied, np.broadcast_to(~SPEC_WALL, (16, 11, 11)))
@@ -542,7 +675,7 @@ def test_reset_distribution():
     """Types are Binomial(10, 1/2); placement uniform; agent never on a wall or an object."""
     n = 4000
     keys = jax.random.split(jax.random.key(5), n)
-    obs, state = jax.device_get(jitted_reset(DEFAULT, batched=True)(keys))
+    obs, state = jax.device_get(jitted_reset(ENV, batched=True)(keys))
     assert state.grid.dtype == np.int8 and state.grid.shape == (n, 11, 11)
     assert state.agent.dtype == np.int32 and state.counts.dtype == np.int32
     assert state.t.dtype == np.int32 and (state.t == 0).all()
@@ -585,32 +718,43 @@ def test_reset_distribution():
 # --------------------------------------------------------------------------
 
 HYP_STEPS = 60  # longer than an episode: the env itself never resets
-PARAMS_PLAIN = EnvParams()
+ENV_PLAIN = Scavenger()
 # Respawn on a busier grid (60 objects), with the "more abundant" task.
-PARAMS_RESPAWN = EnvParams(respawn=True, task="more_abundant", num_objects=60)
+ENV_RESPAWN = Scavenger(respawn=True, task="more_abundant", num_objects=60)
 
 
-def _rollout(seed, actions, params):
+def _rollout(seed, actions, env, params):
     """Reset from `seed`, then one step per action.
 
     Returns:
-      (state0, obs0, (states, obs, rewards, phis, dones)) with a leading [T].
+      (state0, obs0, (states, obs, rewards, phis, dones, terminated)) with a leading [T].
     """
     key_reset, key_steps = jax.random.split(jax.random.key(seed))
-    obs0, state0 = scavenger.reset(key_reset, params)
+    obs0, state0 = scavenger.reset(key_reset, env)
     keys = jax.random.split(key_steps, actions.shape[0])
 
     def body(state, xs):
         key, action = xs
-        obs, state, reward, phi, done = scavenger.step(key, state, action, params)
-        return state, (state, obs, reward, phi, done)
+        obs, state, ts = scavenger.step(key, state, action, env, params)
+        return state, (state, obs, ts.reward, ts.phi, ts.truncated, ts.terminated)
 
     _, trajectory = jax.lax.scan(body, state0, (keys, actions))
     return state0, obs0, trajectory
 
 
-rollout = jax.jit(_rollout, static_argnums=2)
-rollout_batched = jax.jit(jax.vmap(_rollout, in_axes=(0, 0, None)), static_argnums=2)
+_rollout_jit = jax.jit(_rollout, static_argnums=2)
+_rollout_batched_jit = jax.jit(jax.vmap(_rollout, in_axes=(0, 0, None, None)), static_argnums=2)
+
+
+def rollout(seed, actions, env):
+    """`_rollout` under jit with the env's default params (w = (1, -1))."""
+    return _rollout_jit(seed, actions, env, env.default_params())
+
+
+def rollout_batched(seeds, actions, env):
+    """`_rollout` vmapped over (seed, actions), jitted, with the env's default params."""
+    return _rollout_batched_jit(seeds, actions, env, env.default_params())
+
 
 seeds = st.integers(0, 2**32 - 1).map(np.uint32)
 action_sequences = st.lists(st.integers(0, 3), min_size=HYP_STEPS, max_size=HYP_STEPS).map(
@@ -618,11 +762,13 @@ action_sequences = st.lists(st.integers(0, 3), min_size=HYP_STEPS, max_size=HYP_
 )
 
 
-def check_trajectory(state0, obs0, trajectory, actions, params):
-    """Asserts the per-step invariants of a rollout, rule by rule, in numpy."""
-    states, obs, rewards, phis, dones = trajectory
-    n = params.num_objects
-    w = np.asarray(params.w, np.float32)
+def check_trajectory(state0, obs0, trajectory, actions, env):
+    """Asserts the per-step invariants of a rollout (default params), rule by rule, in numpy."""
+    states, obs, rewards, phis, dones, terminated = trajectory
+    n = env.num_objects
+    w = np.asarray(env.default_params().w, np.float32)
+    np.testing.assert_array_equal(w, [1.0, -1.0])
+    assert not terminated.any()
     np.testing.assert_array_equal(obs0, reference_obs(state0.grid, state0.agent))
     assert state0.grid[tuple(state0.agent)] == 0
     prev = state0
@@ -639,7 +785,7 @@ def check_trajectory(state0, obs0, trajectory, actions, params):
         np.testing.assert_array_equal(phis[i], expected_phi)
         picked += int(kind_there >= 0)
         # Reward.
-        if params.task == "linear":
+        if env.task == "linear":
             assert rewards[i] == np.float32(expected_phi @ w)
         elif kind_there < 0:
             assert rewards[i] == 0.0
@@ -648,7 +794,7 @@ def check_trajectory(state0, obs0, trajectory, actions, params):
             assert rewards[i] == (1.0 if more else -1.0)
         # Object count.
         on_grid = int((grid > 0).sum())
-        assert on_grid == (n if params.respawn else n - picked)
+        assert on_grid == (n if env.respawn else n - picked)
         # No two things on one cell; nothing on a wall; counts match the grid.
         assert grid[tuple(agent)] == 0, "agent on an object after a step"
         assert (grid[SPEC_WALL] == 0).all(), "object on a wall"
@@ -656,11 +802,11 @@ def check_trajectory(state0, obs0, trajectory, actions, params):
         np.testing.assert_array_equal(counts, type_counts(grid))
         # Objects never move: apart from the pickup (and a respawn) the grid is unchanged.
         changed = np.argwhere(grid != prev.grid)
-        expected_changes = 0 if kind_there < 0 else (2 if params.respawn else 1)
+        expected_changes = 0 if kind_there < 0 else (2 if env.respawn else 1)
         assert len(changed) == expected_changes
         # Clock and observation.
         assert states.t[i] == i + 1
-        assert dones[i] == (i + 1 >= params.episode_length)
+        assert dones[i] == (i + 1 >= env.episode_length)
         np.testing.assert_array_equal(obs[i], reference_obs(grid, agent))
         left_out = np.ones(obs[i].size, bool)
         left_out[nonzero_inputs(obs[i].shape[-1])] = False
@@ -672,16 +818,16 @@ def check_trajectory(state0, obs0, trajectory, actions, params):
 @given(seed=seeds, actions=action_sequences)
 def test_property_no_respawn(seed, actions):
     """Reference protocol: objects only disappear, one per pickup; all invariants hold."""
-    state0, obs0, trajectory = jax.device_get(rollout(seed, actions, PARAMS_PLAIN))
-    check_trajectory(state0, obs0, trajectory, actions, PARAMS_PLAIN)
+    state0, obs0, trajectory = jax.device_get(rollout(seed, actions, ENV_PLAIN))
+    check_trajectory(state0, obs0, trajectory, actions, ENV_PLAIN)
 
 
 @settings(max_examples=25, deadline=None)
 @given(seed=seeds, actions=action_sequences)
 def test_property_respawn(seed, actions):
     """Respawn: the object count stays at num_objects; all invariants hold."""
-    state0, obs0, trajectory = jax.device_get(rollout(seed, actions, PARAMS_RESPAWN))
-    check_trajectory(state0, obs0, trajectory, actions, PARAMS_RESPAWN)
+    state0, obs0, trajectory = jax.device_get(rollout(seed, actions, ENV_RESPAWN))
+    check_trajectory(state0, obs0, trajectory, actions, ENV_RESPAWN)
 
 
 # --------------------------------------------------------------------------
@@ -692,10 +838,10 @@ def test_property_respawn(seed, actions):
 def test_same_key_same_trajectory():
     """The same key and actions give the same trajectory; another key gives another."""
     actions = np.random.default_rng(0).integers(0, 4, HYP_STEPS).astype(np.int32)
-    first = jax.device_get(rollout(np.uint32(7), actions, PARAMS_RESPAWN))
-    second = jax.device_get(rollout(np.uint32(7), actions, PARAMS_RESPAWN))
+    first = jax.device_get(rollout(np.uint32(7), actions, ENV_RESPAWN))
+    second = jax.device_get(rollout(np.uint32(7), actions, ENV_RESPAWN))
     jax.tree.map(np.testing.assert_array_equal, first, second)
-    other = jax.device_get(rollout(np.uint32(8), actions, PARAMS_RESPAWN))
+    other = jax.device_get(rollout(np.uint32(8), actions, ENV_RESPAWN))
     assert not np.array_equal(first[0].grid, other[0].grid)
 
 
@@ -705,9 +851,9 @@ def test_vmap_over_envs_equals_separate_runs():
     rng = np.random.default_rng(1)
     seeds_ = np.arange(100, 100 + n, dtype=np.uint32)
     actions = rng.integers(0, 4, (n, HYP_STEPS)).astype(np.int32)
-    batched = jax.device_get(rollout_batched(seeds_, actions, PARAMS_RESPAWN))
+    batched = jax.device_get(rollout_batched(seeds_, actions, ENV_RESPAWN))
     for i in range(n):
-        single = jax.device_get(rollout(seeds_[i], actions[i], PARAMS_RESPAWN))
+        single = jax.device_get(rollout(seeds_[i], actions[i], ENV_RESPAWN))
         jax.tree.map(lambda b, s, i=i: np.testing.assert_array_equal(b[i], s), batched, single)
 
 

@@ -85,23 +85,26 @@ def test_estimators_vmap_over_seeds():
 def _regress_agent(estimator):
     from sfagents import networks
     from sfagents.agents import regress_w
+    from sfagents.envs.scavenger import Scavenger
 
-    net = networks.SFNetwork(2, 4, 2)
+    inputs = Scavenger().inputs()
+    net = networks.SFNetwork(inputs, 2, 4, 2)
     keys = jax.random.split(jax.random.key(0), 2)
     params = jax.vmap(net.init, in_axes=(0, None))(keys, jnp.zeros((11, 11, 4)))
-    agent = regress_w.make((11, 11, 4), params, [[1, 0], [0, 1]], (64, 128), estimator)
+    agent = regress_w.make(inputs, params, [[1, 0], [0, 1]], (64, 128), estimator)
     return agent, net, params
 
 
 def _batch(n=10):
     from sfagents.envs import wrappers
-    from sfagents.envs.scavenger import EnvParams
+    from sfagents.envs.scavenger import Scavenger
     from sfagents.types import Transition
 
-    obs = wrappers.reset(jax.random.key(5), EnvParams(), (n,)).obs
+    env = Scavenger()
+    obs = wrappers.reset(jax.random.key(5), env, env.default_params(), (n,)).obs
     phi = jax.nn.one_hot(jnp.arange(n) % 3, 2)  # type 0, type 1, nothing, ...
     r = phi @ jnp.array([1.0, -1.0])
-    return Transition(obs, jnp.zeros(n, jnp.int32), r, phi, obs)
+    return Transition(obs, jnp.zeros(n, jnp.int32), r, phi, obs, jnp.zeros(n, bool))
 
 
 def test_regress_w_agent_closed_form_fits_and_acts_by_gpi_with_its_estimate():

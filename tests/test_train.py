@@ -14,7 +14,7 @@ from configs import dqn_w3
 from sfagents import actor, checkpointing, compilation, config, parallel, train
 from sfagents.agents import dqn
 from sfagents.envs import wrappers
-from sfagents.envs.scavenger import EnvParams
+from sfagents.envs.scavenger import Scavenger
 
 
 def settings(**overrides):
@@ -132,29 +132,29 @@ def test_ema_update_matches_the_reference_loop():
 
 @pytest.mark.parametrize("num_envs, num_steps, start", [(3, 7, 0), (2, 12, 45)])
 def test_scanned_rollout_equals_python_loop(num_envs, num_steps, start):
-    params_env = EnvParams(episode_length=50)
-    agent = dqn.make(params_env.obs_shape)
+    env, env_params = Scavenger(episode_length=50), Scavenger().default_params()
+    agent = dqn.make(env.inputs())
     params = agent.init_params(jax.random.key(0))
-    state = actor.init(agent, params_env, num_envs, jax.random.key(1))
+    state = actor.init(agent, env, env_params, num_envs, jax.random.key(1))
     key = jax.random.key(2)
     clock = jnp.int32(start)
     scanned_state, scanned, _ = jax.jit(
-        lambda p, s, k, t: actor.rollout(agent, params_env, p, s, k, t, num_steps, 0.3)
+        lambda p, s, k, t: actor.rollout(agent, env, env_params, p, s, k, t, num_steps, 0.3)
     )(params, state, key, clock)
 
     act = jax.jit(lambda p, o, k: agent.act(p, (), o, k, 0.3)[0])
-    step = jax.jit(lambda k, s, a, end: wrappers.step(k, s, a, params_env, end))
-    env = state.env
+    step = jax.jit(lambda k, s, a, end: wrappers.step(k, s, a, env, env_params, end))
+    vec = state.env
     for i, k in enumerate(jax.random.split(key, num_steps)):
         key_act, key_env, _ = jax.random.split(k, 3)
-        action = act(params, env.obs, key_act)
-        obs_tm1 = env.obs
-        env, out = step(key_env, env, action, (start + i + 1) % 50 == 0)
+        action = act(params, vec.obs, key_act)
+        obs_tm1 = vec.obs
+        vec, out = step(key_env, vec, action, (start + i + 1) % 50 == 0)
         np.testing.assert_array_equal(scanned.obs_tm1[i], obs_tm1)
         np.testing.assert_array_equal(scanned.action_tm1[i], action)
         np.testing.assert_array_equal(scanned.reward_t[i], out.reward)
         np.testing.assert_array_equal(scanned.obs_t[i], out.obs_tp1)
-    for a, b in zip(jax.tree.leaves(scanned_state.env), jax.tree.leaves(env), strict=True):
+    for a, b in zip(jax.tree.leaves(scanned_state.env), jax.tree.leaves(vec), strict=True):
         np.testing.assert_array_equal(a, b)
 
 

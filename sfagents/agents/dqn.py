@@ -12,18 +12,23 @@ import jax
 import jax.numpy as jnp
 
 from sfagents import networks
-from sfagents.types import Agent, Transition
+from sfagents.types import Agent, Inputs, Transition
 
 
-def q_learning_td(q_tm1: jax.Array, a_tm1: jax.Array, r_t: jax.Array, q_t: jax.Array, gamma):
-    """TD error of one transition: r_t + gamma * max_a q_t[a] - q_tm1[a_tm1].
+def discounts(batch: Transition, gamma) -> jax.Array:
+    """gamma_t [B]: gamma, or 0 where s_t is terminal (no bootstrap)."""
+    return jnp.where(batch.terminated_t, 0.0, gamma).astype(jnp.float32)
+
+
+def q_learning_td(q_tm1: jax.Array, a_tm1: jax.Array, r_t: jax.Array, gamma_t, q_t: jax.Array):
+    """TD error of one transition: r_t + gamma_t * max_a q_t[a] - q_tm1[a_tm1].
 
     Args:
       q_tm1: float32 [A]; Q(s_{t-1}, .). a_tm1: int32 []. r_t: float32 [].
+      gamma_t: the discount (0.9), 0 where s_t is terminal.
       q_t: float32 [A]; Q(s_t, .), treated as a constant.
-      gamma: the discount (0.9).
     """
-    target = r_t + gamma * jnp.max(jax.lax.stop_gradient(q_t))
+    target = r_t + gamma_t * jnp.max(jax.lax.stop_gradient(q_t))
     return target - q_tm1[a_tm1]
 
 
@@ -37,12 +42,14 @@ def epsilon_greedy(key: jax.Array, values: jax.Array, epsilon) -> jax.Array:
     return jnp.where(explore, random, greedy).astype(jnp.int32)
 
 
-def make(obs_shape, num_actions: int = 4, hidden=(64, 128), gamma: float = 0.9) -> Agent:
-    """Builds the Q-learning agent for observations of shape `obs_shape` [11, 11, C]."""
-    net = networks.MLP(hidden=tuple(hidden), num_outputs=num_actions)
+def make(
+    inputs: Inputs, num_actions: int = 4, hidden=(64, 128), gamma: float = 0.9, torso="mlp"
+) -> Agent:
+    """Builds the Q-learning agent for observations that `inputs` describes (the env's)."""
+    net = networks.MLP(inputs, tuple(hidden), num_actions, torso)
 
     def init_params(key, index=0):
-        return net.init(key, jnp.zeros(obs_shape, jnp.float32))
+        return net.init(key, jnp.zeros(inputs.obs_shape, jnp.float32))
 
     def act(params, extra, obs, key, epsilon):
         return epsilon_greedy(key, net.apply(params, obs), epsilon), extra, ()
@@ -53,8 +60,8 @@ def make(obs_shape, num_actions: int = 4, hidden=(64, 128), gamma: float = 0.9) 
     def loss(params, target_params, batch: Transition):
         q_tm1 = net.apply(params, batch.obs_tm1)
         q_t = net.apply(target_params, batch.obs_t)
-        td = jax.vmap(q_learning_td, in_axes=(0, 0, 0, 0, None))(
-            q_tm1, batch.action_tm1, batch.reward_t, q_t, gamma
+        td = jax.vmap(q_learning_td)(
+            q_tm1, batch.action_tm1, batch.reward_t, discounts(batch, gamma), q_t
         )
         return 0.5 * jnp.sum(td**2), {"q_mean": jnp.mean(q_tm1)}
 

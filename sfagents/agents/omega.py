@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from sfagents import gpi, learner, networks
-from sfagents.agents.dqn import epsilon_greedy
-from sfagents.types import Agent, Transition
+from sfagents.agents.dqn import discounts, epsilon_greedy
+from sfagents.types import Agent, Inputs, Transition
 
 PREFERENCES = np.array(
     [[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]], np.float32
@@ -46,7 +46,7 @@ class OptionRecord(NamedTuple):
 
 
 def make(
-    obs_shape,
+    inputs: Inputs,
     library_params,
     library_policies,
     library_hidden,
@@ -55,6 +55,8 @@ def make(
     hidden=(64, 128),
     gamma: float = 0.9,
     num_actions: int = 4,
+    library_torso: str = "mlp",
+    torso: str = "mlp",
 ) -> Agent:
     """Builds omega over one SF network (params with a leading seeds axis [S_lib, ...]).
 
@@ -63,15 +65,20 @@ def make(
     W = jnp.asarray(PREFERENCES)
     policies = np.asarray(library_policies, np.float32)
     sf_net = networks.SFNetwork(
-        policies.shape[0], num_actions, policies.shape[1], tuple(library_hidden)
+        inputs,
+        policies.shape[0],
+        num_actions,
+        policies.shape[1],
+        tuple(library_hidden),
+        library_torso,
     )
-    q_net = networks.MLP(hidden=tuple(hidden), num_outputs=len(PREFERENCES))
+    q_net = networks.MLP(inputs, tuple(hidden), len(PREFERENCES), torso)
     library_params = jax.tree.map(jnp.asarray, library_params)
     library_seeds = jax.tree.leaves(library_params)[0].shape[0]
 
     def init_params(key, index=0):
         psi = jax.tree.map(lambda x: x[index % library_seeds], library_params)
-        return {"q": q_net.init(key, jnp.zeros(obs_shape, jnp.float32)), learner.FROZEN: psi}
+        return {"q": q_net.init(key, jnp.zeros(inputs.obs_shape, jnp.float32)), learner.FROZEN: psi}
 
     def init_extra(key, num_envs):
         zeros = jnp.zeros((num_envs,), jnp.int32)
@@ -111,7 +118,7 @@ def make(
         )
         td = (
             batch.reward_t
-            + gamma * u_t
+            + discounts(batch, gamma) * u_t
             - jnp.take_along_axis(q_tm1, record.choice[:, None], 1)[:, 0]
         )
         return 0.5 * jnp.sum(td**2), {"q_mean": jnp.mean(q_tm1)}

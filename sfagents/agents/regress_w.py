@@ -18,13 +18,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from sfagents import gpi, learner, networks, task_inference
-from sfagents.types import Agent, Transition
+from sfagents.types import Agent, Inputs, Transition
 
 ESTIMATORS = ("online", "closed_form")
 
 
 def make(
-    obs_shape,
+    inputs: Inputs,
     library_params,
     library_policies,
     library_hidden,
@@ -32,6 +32,7 @@ def make(
     features: Callable | None = None,
     feature_params=None,
     num_actions: int = 4,
+    library_torso: str = "mlp",
 ) -> Agent:
     """Builds the estimator over one SF network (params [S_lib, ...]).
 
@@ -43,7 +44,9 @@ def make(
         raise ValueError(f"estimator={estimator!r} is invalid: allowed {list(ESTIMATORS)}")
     policies = np.asarray(library_policies, np.float32)
     num_features = policies.shape[1]
-    sf_net = networks.SFNetwork(policies.shape[0], num_actions, num_features, tuple(library_hidden))
+    sf_net = networks.SFNetwork(
+        inputs, policies.shape[0], num_actions, num_features, tuple(library_hidden), library_torso
+    )
     frozen = {"psi": library_params}
     if features is not None:
         frozen["phi"] = feature_params

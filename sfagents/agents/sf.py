@@ -1,4 +1,4 @@
-"""The successor-feature agent (SPEC section 2): learns psi of a policy set given as a [P, D]
+"""The successor-feature agent (protocol section 2): learns psi of a policy set given as a [P, D]
 matrix of task vectors w_p.
 
 At the start of every episode each environment draws a policy index p
@@ -16,18 +16,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from sfagents import gpi, learner, networks, successor_features
-from sfagents.agents.dqn import epsilon_greedy
-from sfagents.types import Agent, Transition
+from sfagents.agents.dqn import discounts, epsilon_greedy
+from sfagents.types import Agent, Inputs, Transition
 
 
 def make(
-    obs_shape,
+    inputs: Inputs,
     policies,
     eval_w,
     num_actions: int = 4,
     hidden=(64, 128),
     gamma: float = 0.9,
     features=None,
+    torso: str = "mlp",
 ) -> Agent:
     """Builds the SF agent for the policy set `policies` [P, D] (one row per w_p).
 
@@ -43,7 +44,7 @@ def make(
     W = jnp.asarray(np.asarray(policies, np.float32))
     num_policies, num_features = W.shape
     eval_w = jnp.asarray(eval_w, jnp.float32)
-    net = networks.SFNetwork(num_policies, num_actions, num_features, tuple(hidden))
+    net = networks.SFNetwork(inputs, num_policies, num_actions, num_features, tuple(hidden), torso)
     if features is not None:
         phi_seeds = jax.tree.leaves(features.params)[0].shape[0]
 
@@ -51,7 +52,10 @@ def make(
         frozen = {"w": W}
         if features is not None:
             frozen["phi"] = jax.tree.map(lambda x: x[index % phi_seeds], features.params)
-        return {"sf": net.init(key, jnp.zeros(obs_shape, jnp.float32)), learner.FROZEN: frozen}
+        return {
+            "sf": net.init(key, jnp.zeros(inputs.obs_shape, jnp.float32)),
+            learner.FROZEN: frozen,
+        }
 
     def sf_params(params):
         return params["sf"]
@@ -79,8 +83,13 @@ def make(
         p = batch.extra
         psi_tm1 = gpi.take_policy(net.apply(sf_params(params), batch.obs_tm1), p)
         psi_t = gpi.take_policy(net.apply(sf_params(target_params), batch.obs_t), p)
-        delta = jax.vmap(successor_features.sf_control_td_error, in_axes=(0, 0, 0, 0, 0, None))(
-            psi_tm1, batch.action_tm1, phi_of(params, batch), psi_t, task_vectors(params)[p], gamma
+        delta = jax.vmap(successor_features.sf_control_td_error)(
+            psi_tm1,
+            batch.action_tm1,
+            phi_of(params, batch),
+            psi_t,
+            task_vectors(params)[p],
+            discounts(batch, gamma),
         )
         per_example = jax.vmap(successor_features.sf_loss)(delta)
         return jnp.sum(per_example), {"psi_mean": jnp.mean(psi_tm1)}

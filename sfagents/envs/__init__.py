@@ -1,0 +1,84 @@
+"""Environments: the protocol (`base`), the built-ins, and `make`, which builds one by name.
+
+A name is a built-in (`BUILTIN`, an explicit table) or an entry point
+`package.module:factory`, a function (or class) of keyword arguments that returns a
+`base.Environment`: a user's environment runs without editing sfagents
+(docs/custom_env.md). The entry point is the one place that imports by name.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from collections.abc import Callable
+
+from sfagents.envs import scavenger
+from sfagents.envs.base import Environment, EnvParams, TimeStep, task_params
+
+__all__ = ["BUILTIN", "EnvParams", "Environment", "TimeStep", "make", "resolve", "task_params"]
+
+# Built-in name -> factory of keyword arguments.
+BUILTIN: dict[str, Callable[..., Environment]] = {
+    "scavenger": scavenger.Scavenger,
+}
+
+
+class EnvError(ValueError):
+    """An environment name that does not resolve, or a factory that fails (one line)."""
+
+
+def resolve(name: str, field: str = "env.name") -> Callable[..., Environment]:
+    """The factory a name stands for: a `BUILTIN` key or `package.module:attribute`."""
+    if name in BUILTIN:
+        return BUILTIN[name]
+    module_name, sep, attribute = str(name).partition(":")
+    if not sep or not module_name or not attribute:
+        raise EnvError(
+            f"{field}={name!r} is invalid: allowed a built-in ({', '.join(sorted(BUILTIN))}) "
+            "or an entry point 'package.module:factory'"
+        )
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise EnvError(
+            f"{field}={name!r}: module {module_name!r} does not import ({error})"
+        ) from None
+    factory = module
+    for part in attribute.split("."):
+        if not hasattr(factory, part):
+            raise EnvError(
+                f"{field}={name!r}: module {module_name!r} has no attribute {attribute!r}"
+            )
+        factory = getattr(factory, part)
+    if not callable(factory):
+        raise EnvError(f"{field}={name!r}: {attribute!r} is not callable")
+    return factory
+
+
+def make(name: str, kwargs: dict | None = None, field: str = "env") -> Environment:
+    """Builds the environment `name` with `kwargs`; `EnvError` (one line) when it fails.
+
+    `field` anchors messages on the config: "env" gives `env.name=...` and `env.kwargs...`.
+    """
+    factory = resolve(name, f"{field}.name")
+    kwargs = dict(kwargs or {})
+    try:
+        env = factory(**kwargs)
+    except (TypeError, ValueError) as error:
+        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        # "Scavenger.task='x' is invalid: ..." names the constructor's own field
+        anchored = re.sub(r"^[A-Za-z_]\w*\.(\w+)=", rf"{field}.kwargs.\1=", message)
+        if anchored != message:
+            raise EnvError(anchored) from None
+        raise EnvError(f"{field}.kwargs for {name!r}: {message}") from None
+    missing = [
+        a
+        for a in ("episode_length", "num_actions", "num_features", "obs_shape", "reset", "step")
+        if not hasattr(env, a)
+    ]
+    if missing:
+        raise EnvError(
+            f"{field}.name={name!r} gave a {type(env).__name__}, which lacks {missing} of the "
+            "environment protocol (sfagents.envs.base.Environment)"
+        )
+    return env

@@ -7,9 +7,10 @@ collects it. The features phi(s, a, s') are the one-hot of the type collected
 on this step (or zeros), and the linear task w has reward phi . w exactly
 (paper Exp. 6).
 
-Everything here is a pure function of explicit arguments: `reset` and `step`
-jit and vmap, and `EnvParams` is a frozen (hashable) dataclass meant to be a
-static argument. There is no auto-reset in `step`: `envs/wrappers.py` adds it.
+`Scavenger` implements the environment protocol (`envs/base.py`): a frozen, hashable
+dataclass of static settings whose `reset` and `step` are pure functions of explicit
+arguments (they jit and vmap), with the task vector w as data in `base.EnvParams`. There
+is no auto-reset in `step`: `envs/wrappers.py` adds it.
 
 State encoding: `grid[x, y]` is 0 for an empty cell and 1 + k for an object of
 type k; walls are the constant mask `WALL`, never stored in `grid`.
@@ -23,6 +24,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from sfagents.envs import base
+from sfagents.types import Inputs
 
 ARENA = 11
 NUM_ACTIONS = 4
@@ -40,12 +44,12 @@ TASKS = ("linear", "more_abundant")
 
 
 def _fail(field: str, value, allowed: str) -> None:
-    raise ValueError(f"EnvParams.{field}={value!r} is invalid: {allowed}")
+    raise ValueError(f"Scavenger.{field}={value!r} is invalid: {allowed}")
 
 
 @dataclasses.dataclass(frozen=True)
-class EnvParams:
-    """Static settings of one Scavenger environment.
+class Scavenger(base.Environment):
+    """Static settings of one Scavenger environment (the params hold the task vector w).
 
     Attributes:
       episode_length: steps before truncation (50 for tasks and evaluation,
@@ -55,9 +59,8 @@ class EnvParams:
       respawn: False is the reference protocol (no new objects); True is the
         paper's text: each pickup spawns an object of uniform type on a
         uniform cell holding neither the agent nor an object.
-      task: "linear" (r = phi . w) or "more_abundant" (+1 for collecting a
-        type whose count before the pickup is >= every other type's, else -1).
-      w: the linear task's preference vector, length `num_types`.
+      task: "linear" (r = phi . w, w from the params) or "more_abundant" (+1 for
+        collecting a type whose count before the pickup is >= every other type's, else -1).
     """
 
     episode_length: int = 50
@@ -65,7 +68,9 @@ class EnvParams:
     num_types: int = 2
     respawn: bool = False
     task: str = "linear"
-    w: tuple[float, ...] = (1.0, -1.0)
+
+    num_actions = NUM_ACTIONS
+    fixed_horizon = True  # nothing terminates; every episode lasts episode_length steps
 
     def __post_init__(self):
         for field in ("episode_length", "num_objects", "num_types"):
@@ -87,16 +92,15 @@ class EnvParams:
             _fail("task", self.task, f"allowed {list(TASKS)}")
         if not isinstance(self.respawn, bool | np.bool_):
             _fail("respawn", self.respawn, "must be a bool")
-        try:
-            w = tuple(float(x) for x in self.w)
-        except (TypeError, ValueError):
-            _fail("w", self.w, f"must be a sequence of {self.num_types} numbers")
-        if len(w) != self.num_types:
-            _fail("w", self.w, f"must have length num_types={self.num_types}")
-        if not all(np.isfinite(w)):
-            _fail("w", self.w, "entries must be finite")
-        object.__setattr__(self, "w", w)
         object.__setattr__(self, "respawn", bool(self.respawn))
+
+    @property
+    def step_uses_key(self) -> bool:
+        return self.respawn  # only a respawn draws
+
+    @property
+    def num_features(self) -> int:
+        return self.num_types
 
     @property
     def num_channels(self) -> int:
@@ -106,6 +110,25 @@ class EnvParams:
     @property
     def obs_shape(self) -> tuple[int, int, int]:
         return (ARENA, ARENA, self.num_channels)
+
+    def default_params(self) -> base.EnvParams:
+        """w3 = [1, -1] of the paper for two types, else ones [D]."""
+        w = (1.0, -1.0) if self.num_types == 2 else (1.0,) * self.num_types
+        return base.EnvParams(w=jnp.asarray(w, jnp.float32))
+
+    def inputs(self) -> Inputs:
+        """The entries some observation makes nonzero (`nonzero_part`)."""
+        return Inputs(self.obs_shape, nonzero_part)
+
+    def reset(self, key: jax.Array, params: base.EnvParams) -> tuple[jax.Array, State]:
+        return reset(key, self)
+
+    def observe(self, state: State) -> jax.Array:
+        """The observation of `state` (`observe`)."""
+        return observe(state, self)
+
+    def step(self, key, state, action, params):
+        return step(key, state, action, self, params)
 
 
 class State(NamedTuple):
@@ -143,7 +166,7 @@ def largest(x: jax.Array, k: int) -> jax.Array:
     return jnp.sum(jnp.where(rank[None, :] == jnp.arange(k)[:, None], i[None, :], 0), axis=1)
 
 
-def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, State]:
+def reset(key: jax.Array, env: Scavenger) -> tuple[jax.Array, State]:
     """A fresh episode: objects placed one by one on uniform free cells, then the agent.
 
     Drawing `num_objects + 1` distinct cells in random order (the cells of the
@@ -155,48 +178,48 @@ def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, State]:
       obs: float32 [11, 11, D + 2]; state: `State`.
     """
     key_cells, key_types = jax.random.split(key)
-    n = params.num_objects
+    n = env.num_objects
     order = largest(jax.random.uniform(key_cells, (FREE_CELLS.size,)), n + 1)
     cells = jnp.asarray(FREE_CELLS)[order]
-    types = jax.random.randint(key_types, (n,), 0, params.num_types)
+    types = jax.random.randint(key_types, (n,), 0, env.num_types)
     grid = jnp.zeros(ARENA * ARENA, jnp.int8).at[cells[:n]].set((types + 1).astype(jnp.int8))
     agent = jnp.stack([cells[n] // ARENA, cells[n] % ARENA]).astype(jnp.int32)
-    counts = jnp.sum(types[:, None] == jnp.arange(params.num_types), axis=0, dtype=jnp.int32)
+    counts = jnp.sum(types[:, None] == jnp.arange(env.num_types), axis=0, dtype=jnp.int32)
     state = State(
         grid=grid.reshape(ARENA, ARENA), agent=agent, counts=counts, t=jnp.zeros((), jnp.int32)
     )
-    return observe(state, params), state
+    return observe(state, env), state
 
 
-def reward(phi: jax.Array, counts: jax.Array, params: EnvParams) -> jax.Array:
+def reward(phi: jax.Array, counts: jax.Array, env: Scavenger, w: jax.Array) -> jax.Array:
     """The task's reward for features `phi` [D] given the type `counts` [D] before the pickup.
 
-    linear: phi . w (paper Exp. 6). more_abundant: +1 if the collected type's
-    count is >= every other type's count (ties give +1), -1 otherwise, 0 when
-    nothing is collected (paper Fig. 7's task).
+    linear: phi . w (paper Exp. 6), w [D] from the params. more_abundant: +1 if the
+    collected type's count is >= every other type's count (ties give +1), -1 otherwise,
+    0 when nothing is collected (paper Fig. 7's task; w is not used).
     """
-    if params.task == "linear":
-        return jnp.dot(phi, jnp.asarray(params.w, jnp.float32))
-    others = jnp.where(jnp.eye(params.num_types, dtype=bool), -1, counts[None, :]).max(axis=1)
+    if env.task == "linear":
+        return jnp.dot(phi, w)
+    others = jnp.where(jnp.eye(env.num_types, dtype=bool), -1, counts[None, :]).max(axis=1)
     sign = jnp.where(counts >= others, 1.0, -1.0)
     return jnp.dot(phi, sign)
 
 
 def step(
-    key: jax.Array, state: State, action: jax.Array, params: EnvParams
-) -> tuple[jax.Array, State, jax.Array, jax.Array, jax.Array]:
+    key: jax.Array, state: State, action: jax.Array, env: Scavenger, params: base.EnvParams
+) -> tuple[jax.Array, State, base.TimeStep]:
     """Moves the agent, collects what it lands on, and (optionally) respawns.
 
     Args:
-      key: PRNG key, used only when `params.respawn`.
+      key: PRNG key, used only when `env.respawn`.
       state: `State` before the action.
       action: int []; 0 UP (y+1), 1 DOWN (y-1), 2 LEFT (x-1), 3 RIGHT (x+1).
-      params: static `EnvParams`.
+      env: the static settings. params: the task vector w [D].
 
     Returns:
-      obs: float32 [11, 11, D + 2] after the step; state: the new `State`;
-      reward: float32 []; phi: float32 [D], one-hot of the collected type or
-      zeros; done: bool [], true on the episode's last step (truncation).
+      obs: float32 [11, 11, D + 2] after the step; state: the new `State`; the
+      `TimeStep`: reward float32 []; phi float32 [D], one-hot of the collected type or
+      zeros; never terminated; truncated on the episode's last step.
     """
     target = (state.agent + jnp.asarray(MOVES)[action]) % ARENA
     blocked = jnp.asarray(WALL)[target[0], target[1]]
@@ -204,31 +227,34 @@ def step(
     flat = agent[0] * ARENA + agent[1]
     grid = state.grid.reshape(-1)
     kind = grid[flat].astype(jnp.int32) - 1  # -1 when the cell is empty
-    phi = (jnp.arange(params.num_types) == kind).astype(jnp.float32)
-    r = reward(phi, state.counts, params)
+    phi = (jnp.arange(env.num_types) == kind).astype(jnp.float32)
+    r = reward(phi, state.counts, env, params.w)
     grid = grid.at[flat].set(0)
     counts = state.counts - phi.astype(jnp.int32)
-    if params.respawn:
-        grid, counts = _respawn(key, grid, counts, flat, kind >= 0, params)
+    if env.respawn:
+        grid, counts = _respawn(key, grid, counts, flat, kind >= 0, env)
     t = state.t + 1
     new_state = State(grid=grid.reshape(ARENA, ARENA), agent=agent, counts=counts, t=t)
-    return observe(new_state, params), new_state, r, phi, t >= params.episode_length
+    out = base.TimeStep(
+        reward=r, phi=phi, terminated=jnp.zeros((), bool), truncated=t >= env.episode_length
+    )
+    return observe(new_state, env), new_state, out
 
 
-def _respawn(key, grid, counts, agent_flat, collected, params):
+def _respawn(key, grid, counts, agent_flat, collected, env):
     """Adds one object of uniform type on a uniform cell free of walls, objects and the agent."""
     key_cell, key_type = jax.random.split(key)
     free = (grid == 0) & ~jnp.asarray(WALL.ravel())
     free = free & (jnp.arange(grid.size) != agent_flat)
     scores = jnp.where(free, jax.random.uniform(key_cell, grid.shape), -1.0)
     cell = jnp.argmax(scores)
-    kind = jax.random.randint(key_type, (), 0, params.num_types)
+    kind = jax.random.randint(key_type, (), 0, env.num_types)
     grid = jnp.where(collected, grid.at[cell].set((kind + 1).astype(jnp.int8)), grid)
-    counts = counts + (collected & (jnp.arange(params.num_types) == kind)).astype(jnp.int32)
+    counts = counts + (collected & (jnp.arange(env.num_types) == kind)).astype(jnp.int32)
     return grid, counts
 
 
-def observe(state: State, params: EnvParams) -> jax.Array:
+def observe(state: State, env: Scavenger) -> jax.Array:
     """The egocentric image: float32 [11, 11, D + 2], channels [type 0..D-1, agent, wall].
 
     Every position p is drawn at (p - agent) mod 11, so the agent is always at
@@ -236,13 +262,13 @@ def observe(state: State, params: EnvParams) -> jax.Array:
     """
     # The grid with walls as an extra code, tiled 2 x 2 so that the rolled view is one
     # contiguous 11 x 11 window starting at the agent (cheaper than a 2-D gather under vmap).
-    codes = jnp.where(jnp.asarray(WALL), params.num_types + 2, state.grid.astype(jnp.int32))
+    codes = jnp.where(jnp.asarray(WALL), env.num_types + 2, state.grid.astype(jnp.int32))
     tiled = jnp.tile(codes, (2, 2))
     rolled = jax.lax.dynamic_slice(tiled, (state.agent[0], state.agent[1]), (ARENA, ARENA))
-    channel_code = np.arange(1, params.num_channels + 1)  # types 1..D, agent D+1, wall D+2
+    channel_code = np.arange(1, env.num_channels + 1)  # types 1..D, agent D+1, wall D+2
     obs = (rolled[..., None] == channel_code).astype(jnp.float32)
-    agent_plane = np.zeros((ARENA, ARENA, params.num_channels), np.float32)
-    agent_plane[0, 0, params.num_types] = 1.0
+    agent_plane = np.zeros((ARENA, ARENA, env.num_channels), np.float32)
+    agent_plane[0, 0, env.num_types] = 1.0
     return obs + agent_plane
 
 

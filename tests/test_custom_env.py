@@ -1,0 +1,156 @@
+"""docs/custom_env.md, run as written: an environment from a module outside the package
+trains SFs through `launch.main`, sweeps through `launch.sweep`, and GPI over its library
+solves tasks it was not trained for. Also the gymnax adapter, on a gymnax-shaped stand-in."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from sfagents.envs import gymnax_adapter, wrappers
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DOC = os.path.join(ROOT, "docs", "custom_env.md")
+
+
+def doc_blocks():
+    """The doc's files ({name: code}) and its shell commands, in order."""
+    text = open(DOC).read()
+    files, commands = {}, []
+    for lang, body in re.findall(r"```(\w+)\n(.*?)```", text, re.S):
+        if lang == "python":
+            name = re.match(r"# file: (\S+)\n", body).group(1)
+            files[name] = body
+        elif lang == "bash":
+            commands += [line for line in body.splitlines() if line.strip()]
+    return files, commands
+
+
+def test_the_custom_environment_walkthrough_runs_as_written(tmp_path):
+    files, commands = doc_blocks()
+    assert set(files) == {"my_corridor.py", "my_corridor_config.py", "gpi_third_task.py"}
+    assert len(commands) == 3
+    for name, code in files.items():
+        (tmp_path / name).write_text(code)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), ROOT])}
+    outputs = []
+    for command in commands:
+        argv = shlex.split(command)
+        assert argv[0] == "python"
+        argv = [sys.executable, *argv[1:], *_quiet(argv)]
+        out = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True)
+        assert out.returncode == 0, (command, out.stderr[-3000:])
+        outputs.append(out.stdout)
+    meta = json.loads((tmp_path / "runs/corridor/library/metadata.json").read_text())
+    assert meta["env"] == {
+        "name": "my_corridor:make_env",
+        "kwargs": {"length": 9},
+        "episode_length": 12,
+    }
+    for member in ("learning_rate=0.001", "learning_rate=0.003"):
+        results = json.loads((tmp_path / "runs/corridor_lr" / member / "results.json").read_text())
+        assert results["num_seeds"] == 2 and len(results["final_eval"]["per_seed"]) == 2
+    # GPI over the two policies solves both new tasks: return 2 on each (the doc's claim).
+    found = dict(re.findall(r"GPI on w=(\(.*?\)): (-?[\d.]+)", outputs[2]))
+    assert found == {"(1.0, 2.0)": "2.00", "(2.0, -1.0)": "2.00"}, outputs[2]
+
+
+def _quiet(argv):
+    return ["--progress=false"] if argv[1:3] == ["-m", "launch.main"] else []
+
+
+# -- gymnax ----------------------------------------------------------------------------
+
+
+@struct.dataclass
+class CoinParams:
+    """gymnax-style params (a pytree)."""
+
+    max_steps_in_episode: int = 6
+
+
+@struct.dataclass
+class Counter:
+    """gymnax-style state: a position and gymnax's own clock."""
+
+    x: jax.Array
+    time: jax.Array
+
+
+class Box:
+    def __init__(self, shape):
+        self.shape = shape
+
+
+class CoinWalk:
+    """A gymnax-shaped environment: walk right (action 1) from 0; done at x = 3, or at
+    gymnax's own limit of 6 steps."""
+
+    num_actions = 2
+    default_params = CoinParams()
+
+    def observation_space(self, params):
+        return Box((4,))
+
+    def reset_env(self, key, params):
+        state = Counter(x=jnp.int32(0), time=jnp.int32(0))
+        return jax.nn.one_hot(state.x, 4), state
+
+    def step_env(self, key, state, action, params):
+        x = jnp.clip(state.x + action, 0, 3)
+        new = Counter(x=x, time=state.time + 1)
+        done = (x == 3) | (new.time >= params.max_steps_in_episode)
+        return jax.nn.one_hot(x, 4), new, jnp.float32(0), done, {}
+
+
+def coin_phi(obs, state, action, next_state):
+    return jnp.stack([next_state.x == 3, action == 0]).astype(jnp.float32)
+
+
+@pytest.mark.parametrize(
+    "actions, terminated, truncated",
+    [
+        ([1, 1, 1], [False, False, True], [False, False, False]),  # reaches x = 3
+        ([0] * 6, [False] * 6, [False] * 5 + [True]),  # gymnax's own limit: a truncation
+    ],
+)
+def test_gymnax_adapter_adds_phi_and_tells_termination_from_truncation(
+    actions, terminated, truncated
+):
+    env = gymnax_adapter.from_gymnax(CoinWalk(), coin_phi, num_features=2, episode_length=10)
+    assert (env.num_actions, env.num_features, env.obs_shape) == (2, 2, (4,))
+    params = env.default_params()._replace(w=jnp.array([10.0, -1.0]))
+    obs, state = env.reset(jax.random.key(0), params)
+    rewards, ends = [], []
+    for a in actions:
+        obs, state, out = jax.jit(env.step)(jax.random.key(1), state, jnp.int32(a), params)
+        rewards.append(float(out.reward))
+        ends.append((bool(out.terminated), bool(out.truncated)))
+    assert [e[0] for e in ends] == terminated and [e[1] for e in ends] == truncated
+    # phi = [reached x = 3, stepped left], w = [10, -1]
+    expected = [10.0 * t - (a == 0) for a, t in zip(actions, terminated, strict=True)]
+    np.testing.assert_allclose(rewards, expected)
+
+
+def test_gymnax_adapter_runs_in_the_wrappers_and_resets_where_episodes_end():
+    env = gymnax_adapter.from_gymnax(CoinWalk(), coin_phi, num_features=2, episode_length=10)
+    params = env.default_params()
+    vec = wrappers.reset(jax.random.key(0), env, params, (2,))
+    step = jax.jit(lambda k, v, a: wrappers.step(k, v, a, env, params))
+    for _ in range(3):
+        vec, out = step(jax.random.key(1), vec, jnp.array([1, 0], jnp.int32))
+    # Member 0 reached x = 3 on the third step and starts over; member 1 walks on.
+    np.testing.assert_array_equal(out.terminated, [True, False])
+    np.testing.assert_array_equal(out.obs_tp1[0], [0, 0, 0, 1])
+    np.testing.assert_array_equal(vec.obs[0], [1, 0, 0, 0])
+    np.testing.assert_array_equal(vec.env.t, [0, 3])
