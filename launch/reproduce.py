@@ -1,6 +1,6 @@
 """One command reproduces the paper: every run the chosen figures need, then one report.
 
-  python -m launch.reproduce --scale=quick|full --workdir=DIR [--figures=5a,5b,6a,6b,7]
+  python -m launch.reproduce --scale=quick|full --workdir=DIR [--figures=5a,7]
 
 Runs go to DIR/runs/<name> (each an ordinary `launch.main` run, its log in
 DIR/logs/<name>.log); finished runs are reused and unfinished ones resume, so
@@ -10,8 +10,9 @@ writes DIR/REPORT.md, DIR/results.json and the figures' PNGs beside them.
 cores / jobs). The default is one run per core at the small scales, which are
 compile-bound (compilation is single-threaded, so two runs side by side, each
 held to its own core, keep both cores busy), and one run at a time on every core at `full`, which is
-compute-bound. Which runs serve which figure,
-and what each scale changes: sfagents/reproduce.py.
+compute-bound. `--figures` picks some of the figures (default: all of them). Which
+runs serve which figure: each figure's module in sfagents/reproduce/; what each scale
+changes: sfagents/reproduce/plan.py.
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ from absl import app, flags
 
 _SCALE = flags.DEFINE_string("scale", "quick", "full (SPEC budgets, 10 seeds), quick or tiny.")
 _WORKDIR = flags.DEFINE_string("workdir", None, "Directory of the runs and the report.")
-_FIGURES = flags.DEFINE_string("figures", "5a,5b,6a,6b,7", "Comma-separated figures.")
+_FIGURES = flags.DEFINE_string(
+    "figures", "all", "Comma-separated figures (5a,5b,6a,6b,7), or all of them."
+)
 _JOBS = flags.DEFINE_integer("jobs", 0, "Runs at a time (0: the scale's default).")
 _DEVICES = flags.DEFINE_integer("devices", 0, "CPU devices per run (0: cores / jobs).")
 
@@ -69,28 +72,34 @@ def _interrupt(signum, _frame):
 
 def main(argv):
     del argv
-    from sfagents import atomic, metrics, reproduce
+    from sfagents import atomic, metrics
+    from sfagents.reproduce import FIGURES
+    from sfagents.reproduce.plan import SCALES, ReproduceError, plan
+    from sfagents.reproduce.report import collect, draw, report
+    from sfagents.reproduce.scheduler import run_jobs
 
     workdir = _WORKDIR.value
     if not workdir:
         fail("--workdir is required: the directory of the runs and the report")
     cores = os.cpu_count() or 1
-    scale = reproduce.SCALES.get(_SCALE.value)
+    scale = SCALES.get(_SCALE.value)
     jobs = _JOBS.value or (cores if scale is None or scale.side_by_side else 1)
     if jobs < 1 or _DEVICES.value < 0:
         fail(f"--jobs={jobs} and --devices={_DEVICES.value} are invalid: allowed ints >= 1")
     devices = _DEVICES.value or max(1, cores // jobs)
     wanted = tuple(f.strip().lower() for f in _FIGURES.value.split(",") if f.strip())
+    if wanted == ("all",):
+        wanted = tuple(FIGURES)
     runs = os.path.abspath(os.path.join(workdir, "runs"))
     try:
-        plan = reproduce.plan(_SCALE.value, wanted, runs)
-    except reproduce.ReproduceError as error:
+        jobs_planned = plan(_SCALE.value, wanted, runs)
+    except ReproduceError as error:
         fail(str(error))
     _check_scale(workdir, _SCALE.value)
     os.makedirs(workdir, exist_ok=True)
     metrics.write_json(
         os.path.join(workdir, "plan.json"),
-        {"scale": _SCALE.value, "jobs": [j.name for j in plan], "figures": list(wanted)},
+        {"scale": _SCALE.value, "jobs": [j.name for j in jobs_planned], "figures": list(wanted)},
     )
     timings_path = os.path.join(workdir, "timings.json")
     earlier = {}
@@ -99,16 +108,16 @@ def main(argv):
             earlier = json.load(f)
     signal.signal(signal.SIGTERM, _interrupt)
     start = time.time()
-    print(f"{len(plan)} runs in {runs}, {jobs} at a time, {devices} device(s) each")
+    print(f"{len(jobs_planned)} runs in {runs}, {jobs} at a time, {devices} device(s) each")
     try:
-        timings = reproduce.run_jobs(
-            plan,
+        timings = run_jobs(
+            jobs_planned,
             runs,
             os.path.join(workdir, "logs"),
             parallel=jobs,
             devices=devices,
         )
-    except reproduce.ReproduceError as error:
+    except ReproduceError as error:
         fail(str(error))
     except KeyboardInterrupt:
         print("stopped; rerun the same command to resume", file=sys.stderr)
@@ -117,7 +126,7 @@ def main(argv):
         name: earlier.get(name, t) if t["status"] == "reused" else t for name, t in timings.items()
     }
     metrics.write_json(timings_path, {**earlier, **timings})
-    results = reproduce.collect(runs, wanted)
+    results = collect(runs, wanted)
     results["meta"] = {
         "scale": _SCALE.value,
         "figures": list(wanted),
@@ -128,8 +137,8 @@ def main(argv):
         "python": platform.python_version(),
     }
     metrics.write_json(os.path.join(workdir, "results.json"), results)
-    reproduce.draw(runs, workdir, wanted)
-    text = reproduce.report(results, plan, timings, _SCALE.value, runs)
+    draw(runs, workdir, wanted)
+    text = report(results, jobs_planned, timings, _SCALE.value, runs)
     path = os.path.join(workdir, "REPORT.md")
     with atomic.replace(path, ".md.tmp") as tmp, open(tmp, "w") as f:
         f.write(text + "\n")

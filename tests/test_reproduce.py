@@ -1,14 +1,18 @@
-"""The one-command reproduction: its plan, its scheduler's failures, its numbers, end to end."""
+"""The one-command reproduction: its plan and registry, its scheduler, its numbers, end to end."""
 
 import json
 import math
 import os
 import subprocess
 import sys
+import types
 
 import pytest
 
-from sfagents import metrics, reproduce
+from sfagents import metrics
+from sfagents.reproduce import FIGURES, common, scheduler
+from sfagents.reproduce.plan import SCALES, Job, ReproduceError, plan
+from sfagents.reproduce.report import report
 from tests.launcher import ROOT
 
 
@@ -24,8 +28,8 @@ def _reproduce(*args, timeout=600):
 
 
 def test_plan_orders_runs_after_what_they_need():
-    for scale in reproduce.SCALES:
-        jobs = reproduce.plan(scale)
+    for scale in SCALES:
+        jobs = plan(scale)
         seen = set()
         for job in jobs:
             assert set(job.needs) <= seen, (scale, job.name)
@@ -34,14 +38,43 @@ def test_plan_orders_runs_after_what_they_need():
 
 
 def test_plan_for_one_figure_brings_its_dependencies_only():
-    names = [j.name for j in reproduce.plan("quick", ("7",))]
+    names = [j.name for j in plan("quick", ("7",))]
     assert names == ["sf_12", "dqn_more_abundant", "omega"]
-    names = {j.name for j in reproduce.plan("quick", ("6b",))}
+    names = {j.name for j in plan("quick", ("6b",))}
     assert names == {"sf_12", "sf_34", "sf_5", "gpi_6b"}
 
 
+def test_the_registry_drives_the_plan():
+    """A plan for one figure holds exactly the jobs its module lists, in its order; the
+    whole plan holds every figure's jobs once, each naming the figures that need it."""
+    for scale, b in SCALES.items():
+        whole = {j.name: j for j in plan(scale, runs="/r")}
+        for name, module in FIGURES.items():
+            own = [j.name for j in module.jobs(b, "/r")]
+            alone = plan(scale, (name,), "/r")
+            assert [j.name for j in alone] == own, (scale, name)
+            assert all(j.figures == (name,) for j in alone), (scale, name)
+            assert all(name in whole[n].figures for n in own), (scale, name)
+        every = {j.name for module in FIGURES.values() for j in module.jobs(b, "/r")}
+        assert set(whole) == every
+    assert plan("tiny", None, "/r") == plan("tiny", tuple(FIGURES), "/r")
+    assert whole["sf_12"].figures == ("5a", "5b", "6a", "6b", "7")
+
+
+def test_figures_that_share_a_job_must_build_it_alike(monkeypatch):
+    other_sf_12 = Job("sf_12", "sf_library.py:policies=12", ("num_seeds=1",))
+    monkeypatch.setitem(FIGURES, "x", types.SimpleNamespace(jobs=lambda b, runs: [other_sf_12]))
+    assert [j.name for j in plan("tiny", ("x",))] == ["sf_12"]  # alone it is a plan
+    with pytest.raises(ValueError, match="figures 5a and x define job sf_12 differently"):
+        plan("tiny", ("5a", "x"))
+    omega = Job("omega", "omega.py", (), ("sf_12",))
+    monkeypatch.setitem(FIGURES, "x", types.SimpleNamespace(jobs=lambda b, runs: [omega]))
+    with pytest.raises(ValueError, match=r"figure x's jobs need \['sf_12'\], which it does not"):
+        plan("tiny", ("x",))
+
+
 def test_full_scale_keeps_the_spec_budgets():
-    jobs = {j.name: j for j in reproduce.plan("full")}
+    jobs = {j.name: j for j in plan("full")}
     for job in jobs.values():
         assert not any(o.startswith("train.num_episodes=") for o in job.overrides) or (
             job.name == "regress_w"
@@ -50,24 +83,24 @@ def test_full_scale_keeps_the_spec_budgets():
             assert "num_seeds=10" in job.overrides, job.name
 
 
-@pytest.mark.parametrize("scale", list(reproduce.SCALES))
+@pytest.mark.parametrize("scale", list(SCALES))
 def test_only_runs_whose_final_score_the_report_reads_evaluate_at_the_end(scale):
     final = {
         j.name: next(o for o in j.overrides if o.startswith("train.final_eval_episodes="))
-        for j in reproduce.plan(scale)
+        for j in plan(scale)
         if not j.name.startswith(("gpi", "phi_features"))  # no training runs
     }
     skipped = {name for name, o in final.items() if o.endswith("=0")}
     assert skipped == {"sf_34", "sf_5", "phi_2", "phi_3", "phi_4"}
-    episodes = reproduce.SCALES[scale].final_eval_episodes
+    episodes = SCALES[scale].final_eval_episodes
     assert {final[n] for n in final.keys() - skipped} == {f"train.final_eval_episodes={episodes}"}
 
 
-@pytest.mark.parametrize("scale", list(reproduce.SCALES))
+@pytest.mark.parametrize("scale", list(SCALES))
 def test_feature_jobs_describe_the_model_they_are_given(scale):
     """Each phi_c job's config has the seeds and regression settings of the phi_features job
     whose model it takes (the job checks the model against them)."""
-    jobs = {j.name: j for j in reproduce.plan(scale)}
+    jobs = {j.name: j for j in plan(scale)}
     features = set(jobs["phi_features"].overrides)
     for c in (2, 3, 4):
         assert features <= set(jobs[f"phi_{c}"].overrides), (scale, c)
@@ -75,7 +108,7 @@ def test_feature_jobs_describe_the_model_they_are_given(scale):
 
 def test_plan_gives_each_run_its_scales_xla_flags():
     o0 = "--xla_backend_optimization_level=0"
-    flags = lambda scale: {j.name: j.xla_flags for j in reproduce.plan(scale)}  # noqa: E731
+    flags = lambda scale: {j.name: j.xla_flags for j in plan(scale)}
     assert set(flags("full").values()) == {""}
     assert set(flags("tiny").values()) == {o0}
     quick = flags("quick")
@@ -84,21 +117,21 @@ def test_plan_gives_each_run_its_scales_xla_flags():
 
 
 def test_runs_side_by_side_keep_their_ops_on_one_thread():
-    job = reproduce.Job("gpi_6a", "gpi_eval.py", xla_flags="--xla_backend_optimization_level=0")
-    one_thread = reproduce.SIDE_BY_SIDE_XLA_FLAGS
-    assert reproduce.job_flags("--a", job, 1) == "--a --xla_backend_optimization_level=0"
-    both = reproduce.job_flags("", job, 2).split()
+    job = Job("gpi_6a", "gpi_eval.py", xla_flags="--xla_backend_optimization_level=0")
+    one_thread = scheduler.SIDE_BY_SIDE_XLA_FLAGS
+    assert scheduler.job_flags("--a", job, 1) == "--a --xla_backend_optimization_level=0"
+    both = scheduler.job_flags("", job, 2).split()
     assert both == ["--xla_backend_optimization_level=0", one_thread]
-    assert reproduce.job_flags("", reproduce.Job("x", "y.py"), 1) == ""
+    assert scheduler.job_flags("", Job("x", "y.py"), 1) == ""
 
 
 def test_runs_side_by_side_get_their_own_share_of_the_cores():
-    assert reproduce.run_cores([0, 1], set(), 1) == ()  # one at a time: every core
-    assert reproduce.run_cores([0, 1], set(), 2) == (0,)
-    assert reproduce.run_cores([0, 1], {0}, 2) == (1,)
-    assert reproduce.run_cores([0, 1, 2, 3], {0, 1}, 2) == (2, 3)
-    assert reproduce.run_cores([0, 1], set(), 3) == ()  # more runs than cores
-    assert reproduce.run_cores([0, 1], {0, 1}, 2) == ()  # nothing free: share them all
+    assert scheduler.run_cores([0, 1], set(), 1) == ()  # one at a time: every core
+    assert scheduler.run_cores([0, 1], set(), 2) == (0,)
+    assert scheduler.run_cores([0, 1], {0}, 2) == (1,)
+    assert scheduler.run_cores([0, 1, 2, 3], {0, 1}, 2) == (2, 3)
+    assert scheduler.run_cores([0, 1], set(), 3) == ()  # more runs than cores
+    assert scheduler.run_cores([0, 1], {0, 1}, 2) == ()  # nothing free: share them all
 
 
 @pytest.mark.parametrize(
@@ -106,8 +139,8 @@ def test_runs_side_by_side_get_their_own_share_of_the_cores():
     [("huge", ("5a",)), ("quick", ("5c",)), ("quick", ())],
 )
 def test_plan_rejects_bad_arguments(scale, figures):
-    with pytest.raises(reproduce.ReproduceError, match="is invalid: allowed"):
-        reproduce.plan(scale, figures)
+    with pytest.raises(ReproduceError, match="is invalid: allowed"):
+        plan(scale, figures)
 
 
 def test_transitions_to_reach_counts_each_seed_first_crossing(tmp_path):
@@ -117,12 +150,12 @@ def test_transitions_to_reach_counts_each_seed_first_crossing(tmp_path):
         {"transitions": 300, "eval_return": [1.0, 2.0, 1.0]},
     ]
     metrics.write_rows(os.path.join(tmp_path, "metrics.jsonl"), rows)
-    got = reproduce.transitions_to_reach(str(tmp_path), 2.0)
+    got = common.transitions_to_reach(str(tmp_path), 2.0)
     # Seeds reach 2.0 at 200 and 200; the third never does and counts as its last point, 300.
     assert got["mean"] == pytest.approx(700 / 3)
     assert got["n_reached"] == 2 and got["n_seeds"] == 3
     assert got["seed_mean_curve"] is None  # the mean curve peaks at 5.5 / 3 < 2
-    assert reproduce.transitions_to_reach(str(tmp_path), 1.8)["seed_mean_curve"] == 200
+    assert common.transitions_to_reach(str(tmp_path), 1.8)["seed_mean_curve"] == 200
 
 
 def _point(mean, sem, **x):
@@ -154,7 +187,7 @@ def _fig7(omega_final, dqn_final, omega_early=3.0, dqn_early=1.0):
     ],
 )
 def test_fig7_verdicts_need_one_standard_error(omega, dqn, early, ends_above_q):
-    text = reproduce.report(_fig7(omega, dqn, *early), [], {}, "full", "runs")
+    text = report(_fig7(omega, dqn, *early), [], {}, "full", "runs")
     verdicts = text.split("Faster (ahead at 1/8 and 1/4 of the budget): ")[1].split("\n")[0]
     assert verdicts.startswith("yes" if early[0] > early[1] else "**no**")
     assert f"ends above Q-learning: {ends_above_q}" in verdicts
@@ -163,10 +196,10 @@ def test_fig7_verdicts_need_one_standard_error(omega, dqn, early, ends_above_q):
 
 
 def test_a_failed_run_stops_the_schedule_and_names_itself(tmp_path):
-    bad = reproduce.Job("bad", "dqn_w3.py", ("num_seeds=0",))
-    after = reproduce.Job("after", "dqn_w3.py", ("num_seeds=1",), needs=("bad",))
-    with pytest.raises(reproduce.ReproduceError, match=r"job bad \(exit 2\).*num_seeds=0"):
-        reproduce.run_jobs([bad, after], str(tmp_path / "runs"), str(tmp_path / "logs"))
+    bad = Job("bad", "dqn_w3.py", ("num_seeds=0",))
+    after = Job("after", "dqn_w3.py", ("num_seeds=1",), needs=("bad",))
+    with pytest.raises(ReproduceError, match=r"job bad \(exit 2\).*num_seeds=0"):
+        scheduler.run_jobs([bad, after], str(tmp_path / "runs"), str(tmp_path / "logs"))
     assert not os.path.exists(tmp_path / "runs" / "after")
 
 

@@ -1,0 +1,118 @@
+"""Fig. 5A: on task w3 = [1, -1], GPE + GPI zero shot and with a regressed w, against
+Q-learning.
+
+Runs (DIR/runs/<name>):
+  dqn_w3     Q-learning on w3.
+  sf_12      Pi12 = {pi_[1,0], pi_[0,1]} trained together; its final evaluation is GPE +
+             GPI with the true w3 (the zero-shot line).
+  regress_w  GPE + GPI over sf_12's library with a w regressed online from the reward,
+             evaluated after every training episode. Fig. 5B shows its first 30 episodes.
+             At `full` it trains for 100 episodes (5,000 transitions): the paper's claim
+             is about the first 800, and over 400 episodes the curve was flat from about
+             the 150th transition on.
+"""
+
+from __future__ import annotations
+
+import os
+
+from sfagents import figures
+from sfagents.reproduce.common import (
+    curve_points,
+    final_score,
+    fmt,
+    transitions_to_reach,
+    verdict,
+)
+from sfagents.reproduce.plan import Budget, Job, final_eval, library, sf_12, training
+
+
+def regress_w(b: Budget, runs: str) -> Job:
+    """GPE + GPI over sf_12's library with w regressed online (Figs. 5A and 5B)."""
+    return Job(
+        "regress_w",
+        f"regress_w.py:figure=5a,library={library(runs)}",
+        (
+            f"num_seeds={b.seeds}",
+            *final_eval(b),
+            f"train.num_episodes={b.regress_episodes}",
+            f"train.eval_episodes={b.regress_eval_episodes}",
+            f"checkpoint.every_evals={max(1, b.regress_episodes // 4)}",
+        ),
+        ("sf_12",),
+    )
+
+
+def jobs(b: Budget, runs: str) -> list[Job]:
+    return [
+        Job("dqn_w3", "dqn_w3.py", tuple(training(b, b.dqn_episodes, 20_000))),
+        sf_12(b),
+        regress_w(b, runs),
+    ]
+
+
+def collect(runs: str) -> dict:
+    r = lambda name: os.path.join(runs, name)
+    gpi = final_score(r("sf_12"))
+    return {
+        "dqn_final": final_score(r("dqn_w3")),
+        "gpi_true_w": gpi,
+        "regressed_w_final": final_score(r("regress_w")),
+        "dqn_transitions_to_reach_gpi": transitions_to_reach(r("dqn_w3"), gpi["mean"]),
+        "regressed_w_transitions_to_95pct_gpi": figures.transitions_to_reach(
+            r("regress_w"), 0.95 * gpi["mean"]
+        ),
+        "dqn": curve_points(r("dqn_w3"), "transitions"),
+        "regressed_w": curve_points(r("regress_w"), "transitions"),
+    }
+
+
+def draw(runs: str, out_dir: str) -> list[str]:
+    r = lambda name: os.path.join(runs, name)
+    gpi = final_score(r("sf_12"))
+    path = figures.fig5(
+        {"GPE + GPI, regressed w": r("regress_w")},
+        os.path.join(out_dir, "fig5a.png"),
+        (gpi["mean"], gpi["sem"]),
+        r("dqn_w3"),
+        title="Fig. 5A: task w3 = [1, -1]",
+        xscale="log",
+    )
+    return [path]
+
+
+def section(f: dict) -> list[str]:
+    dqn, gpi, reg = f["dqn_final"], f["gpi_true_w"], f["regressed_w_final"]
+    frac = gpi["mean"] / dqn["mean"] if dqn["mean"] > 0 else None
+    reach = f["dqn_transitions_to_reach_gpi"]
+    last = f["dqn"][-1]["transitions"] if f["dqn"] else 0
+    hit = f["regressed_w_transitions_to_95pct_gpi"]
+    return [
+        "## Fig. 5A: task w3 = [1, -1]",
+        "",
+        f"Q-learning for {last:,} transitions (run `dqn_w3`); GPE + GPI over Pi12 = "
+        "{pi_[1,0], pi_[0,1]} trained together (`sf_12`), with the true w3 and with a w "
+        "regressed online from the reward (`regress_w`).",
+        "",
+        "| quantity | measured | paper (SPEC 4.1) | agrees |",
+        "|---|---|---|---|",
+        f"| Q-learning, final score | {fmt(dqn)} | | |",
+        f"| GPE + GPI, true w3 (zero shot) | {fmt(gpi)} | | |",
+        f"| zero shot / Q-learning final | {frac:.0%} | more than 70% | {verdict(frac > 0.7)} |"
+        if frac is not None
+        else "| zero shot / Q-learning final | n/a | more than 70% | n/a |",
+        f"| transitions for Q-learning to reach the zero-shot level (per seed) | "
+        f"{reach['mean']:,.0f} ± {reach['sem']:,.0f} ({reach['n_reached']} of "
+        f"{reach['n_seeds']} seeds reach it) | about 60,000 | |",
+        f"| the same, on the seed-mean curve | "
+        f"{reach['seed_mean_curve'] if reach['seed_mean_curve'] is not None else 'never'} "
+        "| about 60,000 | |",
+        f"| GPE + GPI, regressed w, final score | {fmt(reg)} | the true-w level | "
+        f"{verdict(reg['mean'] >= 0.95 * gpi['mean'])} |",
+        f"| transitions until the regressed w gives 95% of the true-w level | "
+        f"{hit if hit is not None else 'never'} | about 800 | "
+        f"{verdict(hit is not None and hit <= 800)} |",
+        "",
+        "![Fig. 5A](fig5a.png)",
+        "",
+    ]
