@@ -1,8 +1,11 @@
 """The one-command reproduction: its plan and registry, its scheduler, its numbers, end to end."""
 
+import ast
 import json
 import math
 import os
+import pathlib
+import signal
 import subprocess
 import sys
 import types
@@ -132,6 +135,51 @@ def test_runs_side_by_side_get_their_own_share_of_the_cores():
     assert scheduler.run_cores([0, 1, 2, 3], {0, 1}, 2) == (2, 3)
     assert scheduler.run_cores([0, 1], set(), 3) == ()  # more runs than cores
     assert scheduler.run_cores([0, 1], {0, 1}, 2) == ()  # nothing free: share them all
+
+
+def test_a_run_is_a_subprocess_with_its_environment_cores_and_log(tmp_path):
+    log = tmp_path / "probe.log"
+    log.write_text("an earlier attempt\n")
+    core = sorted(os.sched_getaffinity(0))[-1]
+    env = dict(os.environ, PYTHONPATH=ROOT, PROBE="yes")
+    run = scheduler.start(["--x", "1"], env, str(log), (core,), module="tests.reproduce_probe")
+    assert run.wait() == 3
+    lines = log.read_text().splitlines()
+    assert lines[:2] == ["an earlier attempt", f"{sys.executable} -m tests.reproduce_probe --x 1"]
+    assert f"cores=[{core}] probe=yes argv=['--x', '1'] cwd={ROOT}" in lines
+    assert "stdin=''" in lines  # stderr to the same log; nothing on stdin
+    free = scheduler.start([], env, str(log), module="tests.reproduce_probe")
+    assert free.wait() == 3 and f"cores={sorted(os.sched_getaffinity(0))}" in log.read_text()
+
+
+def test_a_stopped_schedule_stops_its_runs_and_waits_for_them(tmp_path, monkeypatch):
+    started = []
+
+    def start(argv, env, log, cpus=()):
+        started.append(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]))
+        return started[-1]
+
+    def echo(line):
+        if line.startswith("started"):
+            raise KeyboardInterrupt  # as launch.reproduce does on SIGINT and SIGTERM
+
+    monkeypatch.setattr(scheduler, "start", start)
+    jobs = [Job("a", "dqn_w3.py"), Job("b", "dqn_w3.py", needs=("a",))]
+    with pytest.raises(KeyboardInterrupt):
+        scheduler.run_jobs(jobs, str(tmp_path / "runs"), str(tmp_path / "logs"), echo=echo)
+    assert [p.returncode for p in started] == [-signal.SIGTERM]
+
+
+def test_nothing_in_the_package_imports_the_launchers():
+    for path in pathlib.Path(ROOT, "sfagents").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            else:
+                continue
+            assert not [n for n in names if n.split(".")[0] == "launch"], (path, names)
 
 
 @pytest.mark.parametrize(

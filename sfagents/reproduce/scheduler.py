@@ -1,7 +1,7 @@
 """The scheduler: runs a plan's jobs as launcher processes, several at a time.
 
-Each job is `python -m launch.main ...`, forked from `launch.zygote` (which has the
-libraries imported), its output appended to its log. A job whose run directory has `results.json` is
+Each job is a plain subprocess, `python -m launch.main ...` started in the repository
+root, its output appended to its log. A job whose run directory has `results.json` is
 finished and reused; any other resumes from its checkpoints, so rerunning after a stop
 (Ctrl-C, a crash) picks up where it left off.
 
@@ -14,6 +14,7 @@ the same (BENCHMARKS.md has the times).
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 import time
 
@@ -42,6 +43,28 @@ def job_flags(base: str, job: Job, parallel: int) -> str:
     return " ".join(f for f in (base, job.xla_flags, side) if f)
 
 
+def start(
+    argv: list[str], env: dict, log: str, cpus=(), module: str = "launch.main"
+) -> subprocess.Popen:
+    """Starts `python -m module *argv` in the repository root with environment `env`, on
+    the CPU cores `cpus` (every core when empty). Its command line, then its stdout and
+    stderr, are appended to `log`; its stdin is empty."""
+    command = [sys.executable, "-m", module, *argv]
+    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None  # in the child
+    with open(log, "a") as f:
+        f.write(" ".join(command) + "\n")
+        f.flush()
+        return subprocess.Popen(
+            command,
+            cwd=REPO,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            preexec_fn=pin,
+        )
+
+
 def run_jobs(
     jobs: list[Job],
     runs: str,
@@ -52,22 +75,20 @@ def run_jobs(
 ) -> dict[str, dict]:
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
-    Each is `python -m launch.main ... --cpu_devices=devices` (XLA_FLAGS from
-    `job_flags`, on the cores of `run_cores`), forked from a `launch.zygote` that has
-    the libraries imported, its output in `logs/<name>.log`. A job that fails stops new
-    starts; the running ones finish, then `ReproduceError` names the failed job and its
-    log. Returns per job {"wall_s", "status": "ran" | "reused"}.
+    Each is `python -m launch.main ... --cpu_devices=devices` (`start`: XLA_FLAGS from
+    `job_flags`, on the cores of `run_cores`), its output in `logs/<name>.log`. A job that
+    fails stops new starts; the running ones finish, then `ReproduceError` names the
+    failed job and its log. Stopped (KeyboardInterrupt, which the caller raises on
+    SIGTERM too), it sends the running ones SIGTERM so that they checkpoint, and waits for
+    them. Returns per job {"wall_s", "status": "ran" | "reused"}.
     """
     os.makedirs(logs, exist_ok=True)
     timings = {j.name: {"wall_s": 0.0, "status": "reused"} for j in jobs if finished(runs, j)}
     done = set(timings)
     pending = [j for j in jobs if j.name not in done]
-    running: dict[str, tuple[object, float, tuple]] = {}
+    running: dict[str, tuple[subprocess.Popen, float, tuple]] = {}
     failed: list[str] = []
     env = dict(os.environ, PYTHONPATH=REPO)
-    from launch import zygote as zygote_lib
-
-    zygote = zygote_lib.Zygote(REPO, env) if pending else None
     try:
         while pending or running:
             ready = [j for j in pending if all(n in done for n in j.needs)]
@@ -76,13 +97,11 @@ def run_jobs(
                 pending.remove(job)
                 log = os.path.join(logs, f"{job.name}.log")
                 argv = [*job.argv(runs), "--progress=false", f"--cpu_devices={devices}"]
-                with open(log, "a") as f:
-                    f.write(" ".join([sys.executable, "-m", "launch.main", *argv]) + "\n")
                 flags = job_flags(env.get("XLA_FLAGS", ""), job, parallel)
                 job_env = {**env, "XLA_FLAGS": flags} if flags else env
                 busy = {c for _, _, cpus in running.values() for c in cpus}
                 cpus = run_cores(sorted(os.sched_getaffinity(0)), busy, parallel)
-                running[job.name] = (zygote.start(argv, job_env, log, cpus=cpus), time.time(), cpus)
+                running[job.name] = (start(argv, job_env, log, cpus), time.time(), cpus)
                 echo(f"started {job.name}")
             if failed and not running:
                 break
@@ -106,8 +125,6 @@ def run_jobs(
             proc.terminate()
         for proc, _, _ in running.values():
             proc.wait()
-        if zygote is not None:
-            zygote.close()
     if failed:
         name = failed[0].split(" ")[0]
         raise ReproduceError(
