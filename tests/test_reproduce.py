@@ -15,7 +15,7 @@ import pytest
 from sfagents import metrics
 from sfagents.reproduce import FIGURES, common, scheduler
 from sfagents.reproduce.plan import SCALES, Job, ReproduceError, plan
-from sfagents.reproduce.report import report
+from sfagents.reproduce.report import collect, draw, report
 from tests.launcher import ROOT
 
 
@@ -74,6 +74,36 @@ def test_figures_that_share_a_job_must_build_it_alike(monkeypatch):
     monkeypatch.setitem(FIGURES, "x", types.SimpleNamespace(jobs=lambda b, runs: [omega]))
     with pytest.raises(ValueError, match=r"figure x's jobs need \['sf_12'\], which it does not"):
         plan("tiny", ("x",))
+
+
+def _docs_example() -> types.ModuleType:
+    """The figure module written out in docs/figures.md."""
+    text = pathlib.Path(ROOT, "docs", "figures.md").read_text()
+    module = types.ModuleType("figq")
+    code = text.split("```python\n")[1].split("```")[0]
+    exec(compile(code, "docs/figures.md", "exec"), module.__dict__)
+    return module
+
+
+def test_a_figure_is_one_module_and_one_registry_line(monkeypatch, tmp_path):
+    """docs/figures.md's example, registered, is planned, collected, drawn and reported."""
+    monkeypatch.setitem(FIGURES, "q", _docs_example())
+    assert [j.name for j in plan("tiny", ("q",))] == ["dqn_w3"]
+    assert {j.name: j for j in plan("tiny")}["dqn_w3"].figures == ("5a", "q")  # run once
+    run = tmp_path / "runs" / "dqn_w3"
+    run.mkdir(parents=True)
+    rows = [{"transitions": 500 * i, "episodes": 10 * i, "eval_return": [i, i + 2]} for i in (1, 2)]
+    metrics.write_rows(str(run / "metrics.jsonl"), rows)
+    metrics.write_json(str(run / "results.json"), {"final_eval": metrics.mean_sem([1.0, 3.0])})
+    results = collect(str(tmp_path / "runs"), ("q",))
+    assert results["figq"]["final"] == {"mean": 2.0, "sem": 1.0, "n_seeds": 2}
+    assert [p["mean"] for p in results["figq"]["curve"]] == [2.0, 3.0]
+    assert draw(str(tmp_path / "runs"), str(tmp_path), ("q",)) == [str(tmp_path / "figq.png")]
+    assert (tmp_path / "figq.png").stat().st_size > 1000
+    text = report(results, plan("tiny", ("q",)), {}, "tiny", str(tmp_path / "runs"))
+    assert "## Fig. Q: Q-learning on w3" in text and "## Fig. 5A" not in text
+    assert "Q-learning for 1,000 transitions (run `dqn_w3`): final score 2.00 ± 1.00." in text
+    assert "| dqn_w3 | `dqn_w3.py` |" in text and "![Fig. Q](figq.png)" in text
 
 
 def test_full_scale_keeps_the_spec_budgets():
