@@ -1,4 +1,4 @@
-"""GPI evaluation throughput: greedy GPI episodes over a library of P policies (SPEC section 4.3).
+"""GPI evaluation throughput: greedy GPI episodes over a library of P policies (protocol 4.3).
 
   python -m bench.gpi_throughput --repeats=3
 

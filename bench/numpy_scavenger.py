@@ -1,7 +1,7 @@
 """Plain-numpy Scavenger, one environment stepped at a time in Python: the throughput baseline.
 
 The same rules as `sfagents.envs.scavenger` under the reference protocol
-(SPEC section 1): 11 x 11 arena with the wall cross at x = 0 and y = 0, moves
+(protocol section 1): 11 x 11 arena with the wall cross at x = 0 and y = 0, moves
 wrapping modulo 11 and blocked by walls, 10 objects of iid uniform type, no
 respawn, the linear task r = phi . w, the egocentric float32 [11, 11, D + 2]
 observation, fixed-length episodes and a reset as soon as one ends. It is

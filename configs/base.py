@@ -21,7 +21,7 @@ def get_config() -> ml_collections.ConfigDict:
     # A built-in (sfagents.envs.BUILTIN) or a user's factory "package.module:make_env",
     # called with env.kwargs (replace the whole kwargs section with another environment's).
     c.env.name = "scavenger"
-    c.env.episode_length = 50  # the time limit: steps per training episode (SPEC section 1)
+    c.env.episode_length = 50  # the time limit: steps per training episode (protocol section 1)
     c.env.w = (1.0, -1.0)  # the task vector w in the env's params (w3); (): the env's default
     c.env.kwargs = ml_collections.ConfigDict()
     c.env.kwargs.num_objects = 10  # Scavenger: objects on the grid
@@ -50,7 +50,7 @@ def get_config() -> ml_collections.ConfigDict:
     # widths, seeds, iterations: checked), e.g. by configs/phi_features.py
     c.phi_learning.model = ""
     c.phi_learning.dims = (2, 3, 4)  # job "phi_features": the dimensions trained together
-    c.phi_learning.iterations = 2000  # feature-regression iterations (SPEC section 2)
+    c.phi_learning.iterations = 2000  # feature-regression iterations (protocol section 2)
     c.phi_learning.fill_iterations = 500  # iterations that add data to the buffer
     c.phi_learning.sf_episodes = 20_000  # SF training episodes over phi_tilde (policies eye(c))
     c.phi_learning.regress_episodes = 100  # Fig. 5B: training episodes of the w regression
@@ -58,7 +58,7 @@ def get_config() -> ml_collections.ConfigDict:
 
     c.gpi_eval = ml_collections.ConfigDict()
     c.gpi_eval.libraries = ("Pi12=runs/sf_12/library",)  # job "gpi_eval": name=path pairs
-    c.gpi_eval.num_episodes = 1000  # GPI episodes per task and seed (SPEC section 4.3)
+    c.gpi_eval.num_episodes = 1000  # GPI episodes per task and seed (protocol section 4.3)
     c.gpi_eval.figure = "6a"  # names the polar plot, fig<figure>.png
 
     c.network = ml_collections.ConfigDict()
@@ -85,7 +85,7 @@ def get_config() -> ml_collections.ConfigDict:
     c.train.num_episodes = 20_000  # training episodes per seed (over all its envs)
     c.train.eval_every_episodes = 200  # training episodes between evaluation points
     c.train.eval_episodes = 10  # greedy evaluation episodes per point and seed
-    c.train.eval_episode_length = 50  # steps of an evaluation episode (SPEC section 3)
+    c.train.eval_episode_length = 50  # steps of an evaluation episode (protocol section 3)
     # Greedy episodes per seed scored once at the end; 0: none (results.json's final_eval is
     # null), for runs whose final score nothing reads (a library's training run).
     c.train.final_eval_episodes = 1000

@@ -13,7 +13,7 @@ Pi42513 (growing sets); figure=5a: Pi12 only. `:quick` evaluates 100 episodes.
 sets=trained (the default) takes each set from its own run, `<root>/sf_<set>`,
 whose one network learned all the set's policies together. sets=grown builds
 each set by adding single-policy libraries, `<root>/sf_<i>` for each policy i
-in the set's order (SPEC section 4.5: a library grown with newly learned
+in the set's order (protocol section 4.5: a library grown with newly learned
 policies). sets=cut is grown too, from the three disjoint sets of Fig. 6A as
 each was trained (`<root>/sf_12`, `sf_34`, `sf_5`): policy i is cut from the
 one that holds it (`<root>/sf_34/library[1]` is pi_4; `library.select`), so
@@ -42,7 +42,7 @@ def set_spec(root: str, policies: str, sets: str) -> str:
     The policies picked from one library are one part, at its first policy's place, so its
     network runs once a step: Pi4251 cut from the trained sets is sf_34[1] + sf_12[1,0] +
     sf_5. GPI's action does not depend on the order of the policies (the max over them
-    comes first, SPEC section 2).
+    comes first, protocol section 2).
     """
     if sets == "trained":
         return f"{root}/sf_{policies}/library"

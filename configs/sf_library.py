@@ -1,6 +1,6 @@
 """Successor features of a policy set (paper Fig. 5A's zero-shot line, Fig. 6A and 6B).
 
-The argument names the set by the indices of its task vectors (SPEC section
+The argument names the set by the indices of its task vectors (protocol section
 4.3): w1 = [1, 0], w2 = [0, 1], w3 = [1, -1], w4 = [-1, 1], w5 = [1, 1], in the
 order named; e.g. `policies=12` is Pi12 = {pi_[1,0], pi_[0,1]} and
 `policies=42513` the largest growing set of Fig. 6B.
@@ -8,7 +8,7 @@ order named; e.g. `policies=12` is Pi12 = {pi_[1,0], pi_[0,1]} and
   python -m launch.main --config=configs/sf_library.py:policies=12 --workdir=runs/sf_12
   python -m launch.main --config=configs/sf_library.py:policies=12,quick --workdir=runs/sf_12q
 
-Budget (SPEC section 2): 40-step episodes, 10,000 per policy and at least
+Budget (protocol section 2): 40-step episodes, 10,000 per policy and at least
 20,000 per set. The run's `library/` directory is the saved SF library;
 evaluation during training is GPI over the set on env.w = w3.
 """

@@ -135,7 +135,7 @@ def evaluate(
       observe: optional (policy_state, phi [E, D]) -> policy_state after each step.
 
     Returns:
-      The undiscounted return of each episode [num_episodes] (SPEC section 3).
+      The undiscounted return of each episode [num_episodes] (protocol section 3).
     """
     key_reset, key_run = jax.random.split(key)
     state = wrappers.reset(key_reset, env, env_params, (num_episodes,))

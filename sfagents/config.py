@@ -14,7 +14,6 @@ import math
 from typing import Any
 
 import ml_collections
-import numpy as np
 
 from sfagents import envs, networks
 from sfagents.envs.base import Environment, EnvParams
@@ -98,8 +97,8 @@ class Settings:
 
     @property
     def env_params(self) -> EnvParams:
-        """The environment's data: its default params with the task vector `w`."""
-        return envs.task_params(self.env, self.w)
+        """The environment's data: its default params with the task vector `w` (if any)."""
+        return envs.task_params(self.env, self.w) if self.w else self.env.default_params()
 
     @property
     def updates_per_eval(self) -> int:
@@ -144,9 +143,9 @@ def environment(c) -> tuple[Environment, tuple[float, ...]]:
     w = c.env.w
     _check("env.w", w, isinstance(w, tuple | list), "a tuple of numbers, e.g. (1.0, -1.0)")
     if len(w) == 0:
-        w = tuple(float(x) for x in np.asarray(env.default_params().w))
+        return env, ()  # the environment's default (`Settings.env_params`)
     try:
-        envs.task_params(env, w, field="config.env.w")
+        envs.check_w(env, w, field="config.env.w")
     except ValueError as error:
         raise ConfigError(str(error)) from None
     return env, tuple(float(x) for x in w)

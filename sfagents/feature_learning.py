@@ -1,4 +1,4 @@
-"""Learning the features: multitask regression of rewards on phi_tilde (paper Exp. 10; SPEC
+"""Learning the features: multitask regression of rewards on phi_tilde (paper Exp. 10; protocol
 section 2, "Feature learning").
 
 phi_tilde(s, a) = sigmoid(MLP(s)[a]) in (0, 1)^c, with the MLP's output

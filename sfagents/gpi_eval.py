@@ -1,5 +1,5 @@
 """Zero-shot GPE + GPI of saved SF libraries on w3 and the 19 test tasks (paper Fig. 5A's
-horizontal line, Fig. 6A and 6B; SPEC section 4.3).
+horizontal line, Fig. 6A and 6B; protocol section 4.3).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ W3 = (1.0, -1.0)
 
 
 def fig6_tasks(angles_deg=ANGLES_DEG) -> np.ndarray:
-    """SPEC section 4.3: u = [sin theta, cos theta], w = u / sum(max(u, 0)), clipped to +-1000.
+    """protocol section 4.3: u = [sin theta, cos theta], w = u / sum(max(u, 0)), clipped to +-1000.
 
     Returns float32 [19, 2]. Where no entry of u is positive the division gives
     +-inf (or a huge number from cos(90 deg) ~ 6e-17) and the clip keeps the
@@ -31,7 +31,7 @@ def fig6_tasks(angles_deg=ANGLES_DEG) -> np.ndarray:
 
 def load_set(spec: str) -> library.Library:
     """A policy set from `path` (one saved library) or `path+path+...` (a library grown by
-    adding the members of the others, in order: SPEC section 4.5)."""
+    adding the members of the others, in order: protocol section 4.5)."""
     return library.load_grown(spec.split("+"))
 
 

@@ -1,6 +1,6 @@
 """The learner half of training: one optax step on an agent's loss.
 
-Reference protocol (SPEC section 2): each transition is used once, in the
+Reference protocol (protocol section 2): each transition is used once, in the
 update that follows it, with no target network. Options: a replay buffer
 (`replay_capacity > 0`: the fresh batch is stored and `replay_batch_size`
 items are sampled, once `replay_min_size` are stored) and a target network
@@ -99,7 +99,7 @@ def adam(
 
 
 def optimizer(cfg: LearnerConfig) -> optax.GradientTransformation:
-    """Adam (SPEC section 2, `adam`) on every parameter except a top-level "frozen" entry."""
+    """Adam (protocol section 2, `adam`) on every parameter except a top-level "frozen" entry."""
     trained = adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2, eps=cfg.adam_eps)
     return optax.multi_transform({"train": trained, FROZEN: optax.set_to_zero()}, _labels)
 

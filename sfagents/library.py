@@ -1,4 +1,4 @@
-"""The SF library (SPEC section 4.5): successor features saved once, reloaded, evaluated on new
+"""The SF library (protocol section 4.5): successor features saved once, reloaded, evaluated on new
 tasks with GPE and GPI, and grown with the SFs of newly learned policies.
 
 On disk a library is a directory holding `metadata.json` and one orbax

@@ -1,7 +1,7 @@
 """Estimators of the task vector w from (phi, r) pairs: paper Exp. 9 with p = 2.
 
 Two estimators, both jittable and vmappable over seeds:
-- online (SPEC section 2): w_hat ~ N(0, 0.1^2) per entry, Adam steps (lr 3e-2)
+- online (protocol section 2): w_hat ~ N(0, 0.1^2) per entry, Adam steps (lr 3e-2)
   on the sum over a batch of (w_hat . phi - r)^2;
 - closed form: ridge least squares from running sufficient statistics,
   w_hat = (sum phi phi^T + ridge * I)^{-1} sum phi r, which is online and

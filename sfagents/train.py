@@ -37,7 +37,7 @@ from sfagents.agents import dqn, omega, regress_w, sf
 from sfagents.config import Settings
 from sfagents.types import Agent, PyTree
 
-EMA_DECAY = 0.995  # SPEC section 3: the reference's smoothing of evaluation returns
+EMA_DECAY = 0.995  # protocol section 3: the reference's smoothing of evaluation returns
 
 
 def single_network(path: str, field: str, num_features: int) -> library.Member:
@@ -74,7 +74,8 @@ def make_sf(s: Settings) -> Agent:
     """SFs of the true phi, or of a learned phi_tilde (`sf.features`). GPI is evaluated on
     env.w when it has the features' dimension, else on the first policy's w."""
     features = feature_learning.load_model(s.sf_features) if s.sf_features else None
-    eval_w = s.w if len(s.w) == len(s.policies[0]) else s.policies[0]
+    w = s.w or tuple(np.asarray(s.env_params.w).tolist())
+    eval_w = w if len(w) == len(s.policies[0]) else s.policies[0]
     return sf.make(
         s.env.inputs(),
         s.policies,
@@ -590,7 +591,7 @@ def _results(out: Output, final_returns: np.ndarray | None) -> dict:
 
 def export_sf_library(s: Settings, params: PyTree, workdir: str) -> None:
     """Saves a finished SF run's networks (host params with a leading [S]) as
-    `workdir/library` (SPEC section 4.5)."""
+    `workdir/library` (protocol section 4.5)."""
     member = library.make_member(
         params["sf"],
         s.policies,

@@ -1,4 +1,4 @@
-"""Scavenger's rules restated from SPEC section 1 in plain numpy, for the tests to check against.
+"""Scavenger's rules from protocol section 1 in plain numpy, for the tests to check against.
 
 Shared by the environment and wrapper tests; nothing here imports the rules
 from the code under test except the `State` container.

@@ -1,4 +1,4 @@
-"""Feature learning (paper Exp. 10; SPEC section 2, "Feature learning").
+"""Feature learning (paper Exp. 10; protocol section 2, "Feature learning").
 
 phi_tilde(s, a) = sigmoid(MLP(s)[a]) is learned by regressing the rewards of four training
 tasks jointly with a unit-column linear head. Expectations here are computed by hand or in

@@ -1,4 +1,4 @@
-"""The SF library (SPEC section 4.5): save, load, grow, evaluate, and its error messages.
+"""The SF library (protocol section 4.5): save, load, grow, evaluate, and its error messages.
 
 Members are built from random `networks.SFNetwork` parameters (two seeds,
 vmapped init) with small torsos; expected SFs come from the network's own

@@ -1,5 +1,5 @@
 """The networks' first layer leaves out the inputs that are 0 in every observation: checked
-against SPEC section 2's network written layer for layer on all 484 inputs."""
+against protocol section 2's network written layer for layer on all 484 inputs."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ INPUTS = ENV.inputs()
 
 
 class Reference(nn.Module):
-    """flatten(484) -> Dense 64 -> ReLU -> Dense 128 -> ReLU -> Dense: SPEC section 2's words."""
+    """flatten(484) -> Dense 64 -> ReLU -> Dense 128 -> ReLU -> Dense: protocol section 2."""
 
     num_outputs: int
 

@@ -1,4 +1,4 @@
-"""omega, preferences as actions (SPEC sections 2 and 4.4, paper Fig. 7).
+"""omega, preferences as actions (protocol sections 2 and 4.4, paper Fig. 7).
 
 Expectations are computed independently: Q-values by a numpy forward pass of
 the parameters, GPI by a numpy argmax-max, rewards by the "more abundant" rule

@@ -1,4 +1,4 @@
-"""Tests of the Scavenger environment against SPEC section 1.
+"""Tests of the Scavenger environment against protocol section 1.
 
 Expectations are computed by hand from the specification (positions, phi,
 rewards, counts) or by small numpy re-implementations of the rules written
@@ -546,14 +546,15 @@ def test_env_validation(kwargs, match):
 @pytest.mark.parametrize(
     "w, field, match",
     [
-        pytest.param((1.0,), "w", r"^w=\[1\.0\] is invalid: allowed 2 numbers", id="w_too_short"),
-        pytest.param(
-            (1.0, 2.0, 3.0), "w", r"^w=\[1\.0, 2\.0, 3\.0\] is invalid: allowed 2", id="w_too_long"
-        ),
-        pytest.param((1.0, np.nan), "w", r"^w=\[1\.0, nan\] is invalid: .*finite", id="w_nan"),
-        pytest.param((np.inf, 0.0), "w", r"^w=\[inf, 0\.0\] is invalid: .*finite", id="w_inf"),
-        pytest.param(("a", "b"), "w", r"^w=\('a', 'b'\) is invalid: .*2 numbers", id="w_text"),
-        pytest.param((1.0,), "tasks[3]", r"^tasks\[3\]=\[1\.0\] is invalid", id="named_field"),
+        pytest.param((1.0,), "w", r"^w=\(1\.0,\) is invalid: allowed .* 2 finite", id="short"),
+        pytest.param((1.0, 2.0, 3.0), "w", r"^w=\(1\.0, 2\.0, 3\.0\) is invalid", id="long"),
+        pytest.param((1.0, np.nan), "w", r"^w=\(1\.0, nan\) is invalid: .*finite", id="w_nan"),
+        pytest.param((np.inf, 0.0), "w", r"^w=\(inf, 0\.0\) is invalid: .*finite", id="w_inf"),
+        pytest.param(("a", "b"), "w", r"^w=\('a', 'b'\) is invalid: .*2 finite", id="w_text"),
+        pytest.param((True, False), "w", r"^w=\(True, False\) is invalid", id="w_bools"),
+        pytest.param(None, "w", r"^w=None is invalid", id="w_none"),
+        pytest.param("12", "w", r"^w='12' is invalid", id="w_string"),
+        pytest.param((1.0,), "tasks[3]", r"^tasks\[3\]=\(1\.0,\) is invalid", id="named_field"),
     ],
 )
 def test_task_params_validation(w, field, match):

@@ -52,7 +52,7 @@ def test_degenerate_data_gives_a_finite_estimate():
 
 
 def test_online_estimator_recovers_w_within_tolerance():
-    """Adam (lr 3e-2) on batches of 10, as in SPEC section 2: within 0.02 after 1,000 steps."""
+    """Adam (lr 3e-2) on batches of 10, as in protocol section 2: within 0.02 after 1,000 steps."""
     w_true = jnp.array([1.0, -1.0])
     w = ti.init_online(jax.random.key(0), 2)
     assert np.abs(np.asarray(w)).max() < 0.5  # N(0, 0.1^2)

@@ -83,7 +83,7 @@ def test_sharded_seeds_never_communicate_inside_a_chunk():
     """Each device steps only its own seeds: the sharded chunk has no collective (a top-k in
     the environment's reset once gathered every seed's draws at every episode start)."""
     two = train.Trainer(settings(), mesh=parallel.seed_mesh(2, 2))
-    compiled = two._chunk.lower(two.init(), two._hypers).compile()
+    compiled = two._chunk.lower(two.init(), two._hypers, two._env_params).compile()
     assert "_spmd" in compiled.as_text()  # partitioned over the two devices
     assert parallel.collectives(compiled) == []
 
@@ -125,7 +125,7 @@ def test_ema_update_matches_the_reference_loop():
     for r in np.asarray(returns):
         ema = 0.995 * ema + 0.005 * r
     np.testing.assert_allclose(train.ema_update(jnp.float32(0.3), returns), ema, rtol=1e-6)
-    # It lags: 39% of a constant level after 100 updates (SPEC section 3).
+    # It lags: 39% of a constant level after 100 updates (protocol section 3).
     np.testing.assert_allclose(train.ema_update(0.0, jnp.ones(100)), 1 - 0.995**100, rtol=1e-5)
     assert abs(float(train.ema_update(0.0, jnp.ones(100))) - 0.394) < 0.001
 

@@ -1,4 +1,4 @@
-"""Tests of the auto-reset wrapper (`sfagents.envs.wrappers`) against SPEC section 1.
+"""Tests of the auto-reset wrapper (`sfagents.envs.wrappers`) against protocol section 1.
 
 The wrapper must keep the episode's own last observation as the bootstrap
 target on the last step, hand back the first observation of a fresh episode

@@ -1,4 +1,4 @@
-"""The Q-learning baseline of SPEC section 2 (paper Fig. 5A and Fig. 7).
+"""The Q-learning baseline of protocol section 2 (paper Fig. 5A and Fig. 7).
 
 Online Q-learning with the reference network: epsilon-greedy acting, the
 target r + gamma * max_a' Q(s', a') under stop-gradient (from the same network

@@ -1,4 +1,4 @@
-"""Preferences as actions (paper Fig. 7; SPEC sections 2 and 4.4): a Q-learner omega whose
+"""Preferences as actions (paper Fig. 7; protocol sections 2 and 4.4): a Q-learner omega whose
 actions are preference vectors w, executed by GPI over a loaded SF library.
 
 omega has the baseline's network and hyperparameters with 8 outputs, one per

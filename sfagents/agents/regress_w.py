@@ -1,4 +1,4 @@
-"""Task inference as an agent (paper Fig. 5A's regressed-w curve, Fig. 5B; SPEC section 2).
+"""Task inference as an agent (paper Fig. 5A's regressed-w curve, Fig. 5B; protocol section 2).
 
 A loaded SF library is held fixed ("frozen" params); what learns is the task
 vector w_hat, from (phi, r) pairs. Behaviour: GPI under a fresh

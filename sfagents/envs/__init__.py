@@ -13,9 +13,18 @@ import re
 from collections.abc import Callable
 
 from sfagents.envs import scavenger
-from sfagents.envs.base import Environment, EnvParams, TimeStep, task_params
+from sfagents.envs.base import Environment, EnvParams, TimeStep, check_w, task_params
 
-__all__ = ["BUILTIN", "EnvParams", "Environment", "TimeStep", "make", "resolve", "task_params"]
+__all__ = [
+    "BUILTIN",
+    "EnvParams",
+    "Environment",
+    "TimeStep",
+    "check_w",
+    "make",
+    "resolve",
+    "task_params",
+]
 
 # Built-in name -> factory of keyword arguments.
 BUILTIN: dict[str, Callable[..., Environment]] = {

@@ -121,19 +121,21 @@ def _json(value):
     return value
 
 
-def task_params(env: Environment, w, field: str = "w") -> EnvParams:
-    """The env's default params with the task vector `w` [D]; ValueError naming `field`."""
+def check_w(env: Environment, w, field: str = "w") -> np.ndarray:
+    """`w` as float32 [D] if it is a task vector of `env`, else ValueError naming `field`.
+    Plain numpy: it starts no JAX backend (configs are checked before `jax.distributed`)."""
+    allowed = f"allowed a sequence of {env.num_features} finite numbers (num_features)"
+    if np.ndim(w) != 1 or any(isinstance(x, bool | np.bool_ | str) for x in w):
+        raise ValueError(f"{field}={w!r} is invalid: {allowed}")
     try:
-        w = np.asarray(w, np.float64)
+        array = np.asarray(w, np.float64)
     except (TypeError, ValueError):
-        raise ValueError(
-            f"{field}={w!r} is invalid: allowed a sequence of {env.num_features} numbers"
-        ) from None
-    if w.shape != (env.num_features,):
-        raise ValueError(
-            f"{field}={w.tolist()!r} is invalid: allowed {env.num_features} numbers "
-            f"(the environment's num_features)"
-        )
-    if not np.all(np.isfinite(w)):
-        raise ValueError(f"{field}={w.tolist()!r} is invalid: entries must be finite")
-    return env.default_params()._replace(w=jnp.asarray(w, jnp.float32))
+        raise ValueError(f"{field}={w!r} is invalid: {allowed}") from None
+    if array.shape != (env.num_features,) or not np.all(np.isfinite(array)):
+        raise ValueError(f"{field}={w!r} is invalid: {allowed}")
+    return array.astype(np.float32)
+
+
+def task_params(env: Environment, w, field: str = "w") -> EnvParams:
+    """The env's default params with the task vector `w` [D] (`check_w`)."""
+    return env.default_params()._replace(w=jnp.asarray(check_w(env, w, field)))

@@ -1,4 +1,4 @@
-"""Scavenger: the paper's gridworld with two kinds of object (SPEC section 1, paper Fig. 4).
+"""Scavenger: the paper's gridworld with two kinds of object (protocol section 1, paper Fig. 4).
 
 The walkable room is 10 x 10, stored as an 11 x 11 arena whose row x = 0 and
 column y = 0 are walls. Coordinates wrap modulo 11, so the wall cross closes

@@ -94,7 +94,7 @@ def section(f: dict) -> list[str]:
         "{pi_[1,0], pi_[0,1]} trained together (`sf_12`), with the true w3 and with a w "
         "regressed online from the reward (`regress_w`).",
         "",
-        "| quantity | measured | paper (SPEC 4.1) | agrees |",
+        "| quantity | measured | paper (protocol 4.1) | agrees |",
         "|---|---|---|---|",
         f"| Q-learning, final score | {fmt(dqn)} | | |",
         f"| GPE + GPI, true w3 (zero shot) | {fmt(gpi)} | | |",

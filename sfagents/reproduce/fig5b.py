@@ -93,7 +93,7 @@ def section(f: dict) -> list[str]:
         "on one stream of data, `phi_features`, each as it would learn alone), its SFs "
         "learned for eye(c) "
         "(`phi_2`, `phi_3`, `phi_4`). The paper shows the learned features reaching the "
-        "true features' level within these episodes (SPEC 4.2 gives no number).",
+        "true features' level within these episodes (protocol 4.2 gives no number).",
         "",
         "| features | " + " | ".join(f"episode {e}" for e in EPISODES) + " |",
         "|---|---|---|---|---|",

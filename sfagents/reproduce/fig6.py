@@ -1,15 +1,15 @@
 """What Figs. 6A and 6B share (each has its own module: fig6a.py, fig6b.py).
 
 Both evaluate GPE + GPI of sets of policies zero shot on the 19 tasks at angles -90 to
-180 degrees (SPEC 4.3), from the same three SF runs:
-  sf_12, sf_34, sf_5   the disjoint sets of Fig. 6A, each trained together (SPEC's 20,000
+180 degrees (protocol 4.3), from the same three SF runs:
+  sf_12, sf_34, sf_5   the disjoint sets of Fig. 6A, each trained together (protocol 2: 20,000
                        episodes each, so 10,000 per policy in sf_12 and sf_34). The
                        report does not read their final scores (sf_12's is Fig. 5A's),
                        so sf_34 and sf_5 skip the final evaluation.
   gpi_6a, gpi_6b       one evaluation run per figure (`gpi_eval ... sets=cut`), which
                        evaluates its sets and draws its figure. Fig. 6B's sets are
                        grown by adding libraries, with policies cut out of the three
-                       runs (SPEC section 4.5, `library.select`): Pi42513 is
+                       runs (protocol section 4.5, `library.select`): Pi42513 is
                        sf_34[pi_4] + sf_12[pi_2] + sf_5 + sf_12[pi_1] + sf_34[pi_3].
 Three training runs serve all eight sets, and every policy had at least its 10,000
 episodes.
@@ -74,7 +74,7 @@ def section(f: dict, figure: str, title: str, origin: str, claim) -> list[str]:
         f"## Fig. {figure.upper()}: GPE + GPI on 19 tasks, {title}",
         "",
         "Zero-shot GPE + GPI of each set on the tasks at angles -90 to 180 degrees "
-        f"(SPEC 4.3). {origin} Mean return per task:",
+        f"(protocol 4.3). {origin} Mean return per task:",
         "",
         "| set | w3 | " + " | ".join(f"{a}°" for a in angles) + " |",
         "|---|---|" + "---|" * len(angles),

@@ -79,7 +79,7 @@ def section(f: dict) -> list[str]:
         f"| Q-learning | {fmt(dq['final'])} |",
         *[f"| GPI, fixed w = [{k}] | {fmt(v)} |" for k, v in f["fixed_w"].items()],
         "",
-        "Paper (SPEC 4.4): omega learns faster than Q-learning and ends above both "
+        "Paper (protocol 4.4): omega learns faster than Q-learning and ends above both "
         "baselines. Faster (ahead at 1/8 and 1/4 of the budget): "
         f"{verdict(all(o > d for o, d in early) if early else None)}; ends above "
         f"Q-learning: {above(om['final'], dq['final'])}; above the best fixed w: "

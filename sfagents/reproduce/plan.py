@@ -5,9 +5,9 @@ in DIR/runs/<name>, with its checkpoints and resume. Each figure module lists th
 it needs (`jobs(budget, runs)`); `plan` gathers those of the chosen figures, one job per
 name, and orders them so that every job comes after the jobs it needs.
 
-Scales: `full` is SPEC section 2's budgets with 10 seeds, with three choices written in
+Scales: `full` is protocol section 2's budgets with 10 seeds, with three choices written in
 `SCALES`: Fig. 6 evaluates 100 episodes per task and seed (1,000 per task over the 10
-seeds, SPEC section 4.3), Fig. 5A's regressed w trains for 100 episodes and Fig. 5B's
+seeds, protocol section 4.3), Fig. 5A's regressed w trains for 100 episodes and Fig. 5B's
 curves stop at the 30 episodes the figure shows (their modules say why). At every scale
 the runs whose final score the report does not read skip their final evaluation
 (`train.final_eval_episodes=0`: nothing compiled or run). `quick` cuts budgets and
@@ -29,7 +29,7 @@ class ReproduceError(Exception):
 
 @dataclasses.dataclass(frozen=True)
 class Budget:
-    """What a scale changes (None: the experiment config's own value, SPEC section 2)."""
+    """What a scale changes (None: the experiment config's own value, protocol section 2)."""
 
     seeds: int
     dqn_episodes: int | None  # Q-learning on w3, Fig. 5A (config: 20,000)

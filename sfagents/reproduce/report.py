@@ -29,9 +29,9 @@ def _header(results: dict, jobs: list[Job], timings: dict, scale: str) -> list[s
         "# Reproduction of Barreto et al. (PNAS 2020), generalized policy updates",
         "",
         f"Scale `{scale}`: {b.seeds} seeds per run"
-        + (", SPEC section 2's budgets" if scale == "full" else ", reduced budgets")
+        + (", protocol section 2's budgets" if scale == "full" else ", reduced budgets")
         + f"; written by `python -m launch.reproduce --scale={scale}`. Means ± standard error "
-        "over seeds; a seed's score is its mean over greedy 50-step episodes (SPEC section 3). "
+        "over seeds; a seed's score is its mean over greedy 50-step episodes (protocol section 3). "
         "Curves are the plain means of the evaluation returns (no EMA).",
         "",
         "| run | config | overrides | wall (s) |",
