@@ -44,7 +44,7 @@ def settings(run: str):
         c, _ = stages.stage_configs(job, "/tmp/bench_adam")
     c.num_seeds = 10
     c.train.final_eval_episodes = 0
-    return config.validate(c, tuple(train.AGENTS))
+    return config.validate(c)
 
 
 def main(argv):

@@ -85,7 +85,7 @@ def worker() -> dict:
     else:
         c = dqn_w3.get_config()
     c.num_seeds = _SEEDS.value
-    s = config.validate(c, tuple(train.AGENTS))
+    s = config.validate(c)
     mesh = parallel.seed_mesh(s.num_seeds, _DEVICES.value)
     trainer = train.Trainer(s, mesh=mesh)
     state = trainer.init()

@@ -10,52 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from typing import Any
 
 import ml_collections
 
-from sfagents import envs, networks
+from sfagents import agents, envs, networks
+from sfagents.checks import ConfigError, check, get_float, get_int
 from sfagents.envs.base import Environment, EnvParams
 from sfagents.learner import LearnerConfig
-
-
-class ConfigError(ValueError):
-    """A config value outside what is allowed."""
-
-
-def _check(field: str, value: Any, ok: bool, allowed: str) -> None:
-    if not ok:
-        raise ConfigError(f"config.{field}={value!r} is invalid: allowed {allowed}")
-
-
-def _int(c, field, low: int = 0) -> int:
-    value = _get(c, field)
-    is_int = isinstance(value, int) and not isinstance(value, bool)
-    _check(field, value, is_int and value >= low, f"an int >= {low}")
-    return value
-
-
-def _float(c, field, low=None, high=None, low_open=False) -> float:
-    value = _get(c, field)
-    number = isinstance(value, int | float) and not isinstance(value, bool)
-    _check(field, value, number and math.isfinite(value), "a finite number")
-    if low is not None:
-        ok = value > low if low_open else value >= low
-        bound = f"{'>' if low_open else '>='} {low}" + (
-            f" and <= {high}" if high is not None else ""
-        )
-        _check(field, value, ok, f"a number {bound}")
-    if high is not None:
-        _check(field, value, value <= high, f"a number <= {high}")
-    return float(value)
-
-
-def _get(c, field):
-    node = c
-    for part in field.split("."):
-        node = node[part]
-    return node
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,14 +35,7 @@ class Settings:
     w: tuple[float, ...]
     hidden: tuple[int, ...]
     torso: str
-    policies: tuple[tuple[float, ...], ...]
-    sf_features: str
-    omega_library: str
-    omega_hold_steps: int
-    omega_until_pickup: bool
-    regress_w_library: str
-    regress_w_estimator: str
-    regress_w_features: str
+    options: Any  # the agent's own validated config section (its module's `validate`)
     num_envs: int
     epsilon: float
     unroll_length: int
@@ -131,17 +86,17 @@ def environment(c) -> tuple[Environment, tuple[float, ...]]:
     """The environment `config.env` names, with its time limit, and the task vector w
     (`env.w`; empty: the environment's default)."""
     name, kwargs = c.env.name, _kwargs(c)
-    _check(
+    check(
         "env.name", name, isinstance(name, str) and bool(name), "a built-in name or module:factory"
     )
-    episode_length = _int(c, "env.episode_length", 1)
+    episode_length = get_int(c, "env.episode_length", 1)
     try:
         env = envs.make(name, kwargs, field="config.env")
         env = env.with_episode_length(episode_length)
     except ValueError as error:  # EnvError, or the time limit refused
         raise ConfigError(str(error)) from None
     w = c.env.w
-    _check("env.w", w, isinstance(w, tuple | list), "a tuple of numbers, e.g. (1.0, -1.0)")
+    check("env.w", w, isinstance(w, tuple | list), "a tuple of numbers, e.g. (1.0, -1.0)")
     if len(w) == 0:
         return env, ()  # the environment's default (`Settings.env_params`)
     try:
@@ -151,76 +106,59 @@ def environment(c) -> tuple[Environment, tuple[float, ...]]:
     return env, tuple(float(x) for x in w)
 
 
-def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
-    """Checks every field of `c` and returns the frozen `Settings`."""
-    _check("agent", c.agent, c.agent in agents, f"one of {list(agents)}")
-    seed = _int(c, "seed", 0)
-    num_seeds = _int(c, "num_seeds", 1)
-    num_devices = _int(c, "num_devices", 0)
-    episode_length = _int(c, "env.episode_length", 1)
+def validate(c: ml_collections.ConfigDict) -> Settings:
+    """Checks every field of `c` (the agent's own section by the agent's module) and returns
+    the frozen `Settings`."""
+    names = list(agents.REGISTRY)
+    check("agent", c.agent, c.agent in agents.REGISTRY, f"one of {names}")
+    seed = get_int(c, "seed", 0)
+    num_seeds = get_int(c, "num_seeds", 1)
+    num_devices = get_int(c, "num_devices", 0)
+    episode_length = get_int(c, "env.episode_length", 1)
     env, w = environment(c)
-    eval_env = env.with_episode_length(_int(c, "train.eval_episode_length", 1))
+    eval_env = env.with_episode_length(get_int(c, "train.eval_episode_length", 1))
     torso = c.network.torso
-    _check("network.torso", torso, torso in networks.TORSOS, f"one of {list(networks.TORSOS)}")
+    check("network.torso", torso, torso in networks.TORSOS, f"one of {list(networks.TORSOS)}")
     hidden = tuple(c.network.hidden)
-    _check(
+    check(
         "network.hidden",
         c.network.hidden,
         len(hidden) > 0 and all(isinstance(h, int) and h > 0 for h in hidden),
         "a non-empty tuple of positive ints",
     )
-    policies = c.sf.policies
-    features = str(c.sf.features)
-    ok = isinstance(policies, tuple | list) and len(policies) > 0
-    ok = ok and all(isinstance(w, tuple | list) for w in policies)
-    dim = (len(policies[0]) if features else env.num_features) if ok else 0
-    _check(
-        "sf.policies",
-        policies,
-        ok and dim > 0 and all(len(p) == dim for p in policies),
-        "a non-empty tuple of task vectors of one length: the environment's num_features="
-        f"{env.num_features} for the true phi, the learned dimension with sf.features",
-    )
-    policies = tuple(tuple(float(x) for x in w) for w in policies)
-    estimator = c.regress_w.estimator
-    _check(
-        "regress_w.estimator",
-        estimator,
-        estimator in ("online", "closed_form"),
-        "'online' or 'closed_form'",
-    )
-    num_envs = _int(c, "actor.num_envs", 1)
-    epsilon = _float(c, "actor.epsilon", 0.0, 1.0)
-    unroll = _int(c, "learner.unroll_length", 1)
+    options = agents.REGISTRY[c.agent].validate(c, env)
+    num_envs = get_int(c, "actor.num_envs", 1)
+    epsilon = get_float(c, "actor.epsilon", 0.0, 1.0)
+    unroll = get_int(c, "learner.unroll_length", 1)
     learner = LearnerConfig(
-        learning_rate=_float(c, "learner.learning_rate", 0.0, low_open=True),
-        adam_b1=_float(c, "learner.adam_b1", 0.0, 1.0),
-        adam_b2=_float(c, "learner.adam_b2", 0.0, 1.0),
-        adam_eps=_float(c, "learner.adam_eps", 0.0, low_open=True),
-        replay_capacity=_int(c, "learner.replay_capacity", 0),
-        replay_batch_size=_int(c, "learner.replay_batch_size", 1),
-        replay_min_size=_int(c, "learner.replay_min_size", 1),
-        target_period=_int(c, "learner.target_period", 0),
+        learning_rate=get_float(c, "learner.learning_rate", 0.0, low_open=True),
+        adam_b1=get_float(c, "learner.adam_b1", 0.0, 1.0),
+        adam_b2=get_float(c, "learner.adam_b2", 0.0, 1.0),
+        adam_eps=get_float(c, "learner.adam_eps", 0.0, low_open=True),
+        replay_capacity=get_int(c, "learner.replay_capacity", 0),
+        replay_batch_size=get_int(c, "learner.replay_batch_size", 1),
+        replay_min_size=get_int(c, "learner.replay_min_size", 1),
+        target_period=get_int(c, "learner.target_period", 0),
     )
     batch = num_envs * unroll
     if learner.replay_capacity:
-        _check(
+        check(
             "learner.replay_capacity",
             learner.replay_capacity,
             learner.replay_capacity % batch == 0,
             f"0 or a multiple of actor.num_envs * learner.unroll_length = {batch}",
         )
-    discount = _float(c, "learner.discount", 0.0, 1.0)
-    num_episodes = _int(c, "train.num_episodes", 1)
-    every = _int(c, "train.eval_every_episodes", 1)
-    _check(
+    discount = get_float(c, "learner.discount", 0.0, 1.0)
+    num_episodes = get_int(c, "train.num_episodes", 1)
+    every = get_int(c, "train.eval_every_episodes", 1)
+    check(
         "train.eval_every_episodes",
         every,
         num_episodes % every == 0,
         f"a divisor of train.num_episodes={num_episodes}",
     )
     ticks = every * episode_length
-    _check(
+    check(
         "train.eval_every_episodes",
         every,
         ticks % batch == 0,
@@ -239,14 +177,7 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         w=w,
         hidden=hidden,
         torso=torso,
-        policies=policies,
-        sf_features=features,
-        omega_library=str(c.omega.library),
-        omega_hold_steps=_int(c, "omega.hold_steps", 1),
-        omega_until_pickup=bool(c.omega.until_pickup),
-        regress_w_library=str(c.regress_w.library),
-        regress_w_estimator=estimator,
-        regress_w_features=str(c.regress_w.features),
+        options=options,
         num_envs=num_envs,
         epsilon=epsilon,
         unroll_length=unroll,
@@ -254,10 +185,10 @@ def validate(c: ml_collections.ConfigDict, agents: tuple[str, ...]) -> Settings:
         learner=learner,
         num_episodes=num_episodes,
         eval_every_episodes=every,
-        eval_episodes=_int(c, "train.eval_episodes", 1),
-        final_eval_episodes=_int(c, "train.final_eval_episodes", 0),
+        eval_episodes=get_int(c, "train.eval_episodes", 1),
+        final_eval_episodes=get_int(c, "train.final_eval_episodes", 0),
         final_eval_unoptimised=bool(c.train.final_eval_unoptimised),
-        seed_groups=_int(c, "train.seed_groups", 1),
-        checkpoint_every_evals=_int(c, "checkpoint.every_evals", 1),
-        checkpoint_keep=_int(c, "checkpoint.keep", 1),
+        seed_groups=get_int(c, "train.seed_groups", 1),
+        checkpoint_every_evals=get_int(c, "checkpoint.every_evals", 1),
+        checkpoint_keep=get_int(c, "checkpoint.keep", 1),
     )

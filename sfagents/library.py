@@ -264,6 +264,18 @@ def _keep_policies(member: Member, local: list[int]) -> Member:
     return member._replace(params=params, policies=member.policies[np.asarray(local)])
 
 
+def single_network(path: str, field: str, num_features: int) -> Member:
+    """The one SF network of the library at `path` (agents built on a library use one)."""
+    lib = load(path)
+    if len(lib.members) != 1 or lib.num_features != num_features:
+        raise LibraryError(
+            f"config.{field}={path!r} is invalid: allowed a library of one SF network over "
+            f"{num_features} features (it has {len(lib.members)} members over "
+            f"{lib.num_features})"
+        )
+    return lib.members[0]
+
+
 def load_grown(specs) -> Library:
     """The library of specs[0] grown with the members of specs[1:] (`add`). A spec is a
     library's path, or `path[i,j,...]` for the policies at those positions (`select`)."""

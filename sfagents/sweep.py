@@ -147,9 +147,7 @@ def _assign(c: ml_collections.ConfigDict, field: str, value) -> None:
         raise SweepError(f"--sweep {field}={value!r} is invalid: {error}") from None
 
 
-def members(
-    base: ml_collections.ConfigDict, axes: list[Axis], agents: tuple[str, ...]
-) -> list[Member]:
+def members(base: ml_collections.ConfigDict, axes: list[Axis]) -> list[Member]:
     """The product of the axes over `base`, each validated; raises SweepError or ConfigError."""
     out = []
     for values in itertools.product(*(a.values for a in axes)):
@@ -158,7 +156,7 @@ def members(
             _assign(c, axis.field, value)
         name = member_name(axes, values)
         overrides = {a.field: v for a, v in zip(axes, values, strict=True)}
-        settings = config_lib.validate(c, agents)
+        settings = config_lib.validate(c)
         if settings.final_eval_episodes == 0:  # the summary compares the members by it
             raise SweepError(
                 f"config.train.final_eval_episodes=0 is invalid in a sweep (member {name}): "

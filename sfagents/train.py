@@ -25,97 +25,17 @@ import tqdm
 
 from sfagents import (
     actor,
+    agents,
     checkpointing,
     compilation,
-    feature_learning,
     learner,
-    library,
     metrics,
     parallel,
 )
-from sfagents.agents import dqn, omega, regress_w, sf
 from sfagents.config import Settings
-from sfagents.types import Agent, PyTree
+from sfagents.types import PyTree
 
 EMA_DECAY = 0.995  # protocol section 3: the reference's smoothing of evaluation returns
-
-
-def single_network(path: str, field: str, num_features: int) -> library.Member:
-    """The one SF network of the library at `path` (agents built on a library use one)."""
-    lib = library.load(path)
-    if len(lib.members) != 1 or lib.num_features != num_features:
-        raise library.LibraryError(
-            f"config.{field}={path!r} is invalid: allowed a library of one SF network over "
-            f"{num_features} features (it has {len(lib.members)} members over "
-            f"{lib.num_features})"
-        )
-    return lib.members[0]
-
-
-def make_omega(s: Settings) -> Agent:
-    """omega over the SF library at `s.omega_library`."""
-    member = single_network(s.omega_library, "omega.library", s.env.num_features)
-    return omega.make(
-        s.env.inputs(),
-        member.params,
-        member.policies,
-        member.info["hidden"],
-        hold_steps=s.omega_hold_steps,
-        until_pickup=s.omega_until_pickup,
-        hidden=s.hidden,
-        gamma=s.discount,
-        num_actions=s.env.num_actions,
-        library_torso=member.info.get("torso", "mlp"),
-        torso=s.torso,
-    )
-
-
-def make_sf(s: Settings) -> Agent:
-    """SFs of the true phi, or of a learned phi_tilde (`sf.features`). GPI is evaluated on
-    env.w when it has the features' dimension, else on the first policy's w."""
-    features = feature_learning.load_model(s.sf_features) if s.sf_features else None
-    w = s.w or tuple(np.asarray(s.env_params.w).tolist())
-    eval_w = w if len(w) == len(s.policies[0]) else s.policies[0]
-    return sf.make(
-        s.env.inputs(),
-        s.policies,
-        eval_w,
-        num_actions=s.env.num_actions,
-        hidden=s.hidden,
-        gamma=s.discount,
-        features=features,
-        torso=s.torso,
-    )
-
-
-def make_regress_w(s: Settings) -> Agent:
-    """Task inference over the SF library at `s.regress_w_library`, on the true phi or on a
-    learned phi_tilde (`regress_w.features`, the model the library's SFs were learned on)."""
-    model = feature_learning.load_model(s.regress_w_features) if s.regress_w_features else None
-    dim = model.dim if model else s.env.num_features
-    member = single_network(s.regress_w_library, "regress_w.library", dim)
-    return regress_w.make(
-        s.env.inputs(),
-        member.params,
-        member.policies,
-        member.info["hidden"],
-        estimator=s.regress_w_estimator,
-        features=model,
-        feature_params=model.params if model else None,
-        num_actions=s.env.num_actions,
-        library_torso=member.info.get("torso", "mlp"),
-    )
-
-
-# Agent name -> constructor from settings. One explicit table; no importlib.
-AGENTS: dict[str, Callable[[Settings], Agent]] = {
-    "dqn": lambda s: dqn.make(
-        s.env.inputs(), s.env.num_actions, hidden=s.hidden, gamma=s.discount, torso=s.torso
-    ),
-    "omega": make_omega,
-    "regress_w": make_regress_w,
-    "sf": lambda s: make_sf(s),
-}
 
 
 class SeedState(NamedTuple):
@@ -243,7 +163,7 @@ class Trainer:
         self.settings = s = settings
         self.slots = slots if slots is not None else slots_of(s)
         self.num_slots = len(self.slots.seed)
-        self.agent = AGENTS[s.agent](s)
+        self.agent = agents.build(s)
         self.mesh = mesh or parallel.seed_mesh(self.num_slots, s.num_devices)
         check_seed_groups(s.seed_groups, self.num_slots, self.mesh.size)
         self.num_traces = 0
@@ -530,7 +450,7 @@ def run_outputs(
     all_results = []
     for out in outputs:
         results = _results(out, None if final_returns is None else final_returns[out.slots])
-        export = EXPORTS.get(out.settings.agent)
+        export = getattr(_module(out.settings), "export", None)
         if writer and export is not None:
             export(out.settings, jax.tree.map(lambda x, o=out: x[o.slots], params), out.workdir)
         if writer:
@@ -554,15 +474,20 @@ def _resume_rows(workdir: str, done_evals: int, writer: bool) -> float:
     return rows[-1]["elapsed_s"] if rows else 0.0
 
 
+def _module(s: Settings):
+    return agents.REGISTRY[s.agent]
+
+
 def _exports(outputs: list[Output]) -> bool:
-    return any(out.settings.agent in EXPORTS for out in outputs)
+    return any(hasattr(_module(out.settings), "export") for out in outputs)
 
 
 def _export_programs(outputs: list[Output]) -> list[tuple[Callable, tuple]]:
+    """Each output's agent's `export_programs` (module `sfagents.agents`)."""
     return [
         program
         for out in outputs
-        for program in EXPORT_PROGRAMS.get(out.settings.agent, lambda _: [])(out.settings)
+        for program in getattr(_module(out.settings), "export_programs", lambda _: [])(out.settings)
     ]
 
 
@@ -587,59 +512,6 @@ def _results(out: Output, final_returns: np.ndarray | None) -> dict:
         "num_seeds": s.num_seeds,
         "wall_s": final["elapsed_s"],
     }
-
-
-def export_sf_library(s: Settings, params: PyTree, workdir: str) -> None:
-    """Saves a finished SF run's networks (host params with a leading [S]) as
-    `workdir/library` (protocol section 4.5)."""
-    member = library.make_member(
-        params["sf"],
-        s.policies,
-        s.hidden,
-        num_actions=s.env.num_actions,
-        torso=s.torso,
-        budget={"episodes": s.num_episodes, "episode_length": s.env.episode_length},
-        seeds=list(range(s.seed, s.seed + s.num_seeds)),
-        source=os.path.abspath(workdir),
-    )
-    feature = f"phi_tilde:{os.path.abspath(s.sf_features)}" if s.sf_features else "phi"
-    lib = library.create(member, s.eval_env, feature, s.env_name, s.env_kwargs)
-    library.save(os.path.join(workdir, "library"), lib)
-
-
-FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
-
-
-def fixed_w_evaluation(s: Settings) -> tuple[Callable, tuple]:
-    """The program of an omega run's baselines and its arguments (`library.evaluation`): GPI
-    with each fixed w of FIXED_W on the run's task, scored by the task's reward, 100
-    episodes per library seed."""
-    lib = library.load(s.omega_library)
-    key = jax.random.fold_in(jax.random.key(s.seed), 7)
-    return library.evaluation(
-        lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True, env_params=s.env_params
-    )
-
-
-def export_fixed_w(s: Settings, params: PyTree, workdir: str) -> None:
-    """An omega run's baselines (`fixed_w_evaluation`), as `workdir/fixed_w.json`."""
-    del params  # the baselines need only the library
-    run, args = fixed_w_evaluation(s)
-    per_seed = np.asarray(run(*args)).mean(axis=-1)  # [S_lib, K]
-    out = {
-        ",".join(f"{x:g}" for x in w): metrics.mean_sem(per_seed[:, k])
-        for k, w in enumerate(FIXED_W)
-    }
-    metrics.write_json(os.path.join(workdir, "fixed_w.json"), out)
-
-
-# Agent name -> what a finished run leaves behind besides results.json, from its settings,
-# its final parameters (host arrays, leading [S]) and its directory.
-EXPORTS = {"sf": export_sf_library, "omega": export_fixed_w}
-# Agent name -> the programs its export runs, from the run's settings, as (jitted function,
-# arguments) pairs: the run compiles them with its own (`Trainer.precompile`), where a core
-# is free, instead of after its training, when none of its work is left to overlap them.
-EXPORT_PROGRAMS = {"omega": lambda s: [fixed_w_evaluation(s)]}
 
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)

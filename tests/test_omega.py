@@ -510,7 +510,7 @@ def test_fixed_w_baselines_compile_with_the_run_and_not_after(sf_library, tmp_pa
     it to `Trainer.precompile`), and the export then compiles nothing and writes them."""
     c = omega_config.get_config(f"quick,library={sf_library}")
     c.num_seeds, c.actor.num_envs, c.train.eval_episodes = 2, 2, 2
-    s = config.validate(c, tuple(train.AGENTS))
+    s = config.validate(c)
     handed = []
 
     def precompile(self, extra=()):
@@ -527,6 +527,6 @@ def test_fixed_w_baselines_compile_with_the_run_and_not_after(sf_library, tmp_pa
         compilation.side_by_side(handed)
     assert "jit(gpi_returns)" in before.names
     with Compiles() as after:
-        train.export_fixed_w(s, None, str(tmp_path))
+        omega.export(s, None, str(tmp_path))
     assert after.count == 0, after.names
     assert set(json.loads((tmp_path / "fixed_w.json").read_text())) == {"1,1", "1,0", "1,-1"}

@@ -27,10 +27,14 @@ def tiny(dim=3):
 
 def test_stage_configs_validate_and_follow_the_spec(tmp_path):
     sf, regress = phi_learning.stage_configs(tiny(3), str(tmp_path))
-    s = config.validate(sf, tuple(train.AGENTS))
-    assert s.agent == "sf" and s.policies == ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    assert s.env.episode_length == 40 and s.sf_features.endswith("phi_model")
-    r = config.validate(regress, tuple(train.AGENTS))
+    s = config.validate(sf)
+    assert s.agent == "sf" and s.options.policies == (
+        (1.0, 0.0, 0.0),
+        (0.0, 1.0, 0.0),
+        (0.0, 0.0, 1.0),
+    )
+    assert s.env.episode_length == 40 and s.options.features.endswith("phi_model")
+    r = config.validate(regress)
     assert r.agent == "regress_w" and r.num_envs * r.unroll_length == 10
     assert r.learner.learning_rate == 3e-2 and r.eval_every_episodes == 1
 

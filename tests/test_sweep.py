@@ -23,7 +23,6 @@ TINY = (
     "--progress=false",
 )
 AXES = ("--sweep=learner.learning_rate=[3e-4,1e-3]", "--sweep=seed=[0,5]")
-AGENTS = tuple(train.AGENTS)
 
 
 # -- axes and members ----------------------------------------------------------------------
@@ -65,7 +64,7 @@ def test_a_field_swept_twice_fails():
 
 def test_members_are_the_product_first_axis_outermost():
     axes = sweep.parse_axes(["learner.learning_rate=[0.001,0.0003]", "seed=range(2)"])
-    members = sweep.members(dqn_w3.get_config("quick"), axes, AGENTS)
+    members = sweep.members(dqn_w3.get_config("quick"), axes)
     assert [m.name for m in members] == [
         "learning_rate=0.001,seed=0",
         "learning_rate=0.001,seed=1",
@@ -79,25 +78,25 @@ def test_members_are_the_product_first_axis_outermost():
 def test_unknown_fields_and_bad_values_fail_in_one_line():
     base = dqn_w3.get_config("quick")
     with pytest.raises(sweep.SweepError, match="'learner.lr' is not a field"):
-        sweep.members(base, sweep.parse_axes(["learner.lr=[1]"]), AGENTS)
+        sweep.members(base, sweep.parse_axes(["learner.lr=[1]"]))
     with pytest.raises(sweep.SweepError, match="'seed.x' is not a field"):
-        sweep.members(base, sweep.parse_axes(["seed.x=[1]"]), AGENTS)
+        sweep.members(base, sweep.parse_axes(["seed.x=[1]"]))
     with pytest.raises(sweep.SweepError, match="'network' is a section"):
-        sweep.members(base, sweep.parse_axes(["network=[1]"]), AGENTS)
+        sweep.members(base, sweep.parse_axes(["network=[1]"]))
     with pytest.raises(sweep.SweepError, match="seed=0.5 is invalid"):
-        sweep.members(base, sweep.parse_axes(["seed=[0.5]"]), AGENTS)
+        sweep.members(base, sweep.parse_axes(["seed=[0.5]"]))
     with pytest.raises(config.ConfigError, match=r"config.learner.learning_rate=-1.0 is invalid"):
-        sweep.members(base, sweep.parse_axes(["learner.learning_rate=[1e-3,-1.0]"]), AGENTS)
+        sweep.members(base, sweep.parse_axes(["learner.learning_rate=[1e-3,-1.0]"]))
     # The summary compares members by their final evaluation, so a sweep needs one.
     with pytest.raises(sweep.SweepError, match="final_eval_episodes=0 is invalid in a sweep"):
-        sweep.members(base, sweep.parse_axes(["train.final_eval_episodes=[10,0]"]), AGENTS)
+        sweep.members(base, sweep.parse_axes(["train.final_eval_episodes=[10,0]"]))
 
 
 def test_groups_batch_seeds_and_traced_hyperparameters_only():
     axes = sweep.parse_axes(
         ["network.hidden=[(8,),(16,)]", "learner.learning_rate=[1e-3,1e-4]", "seed=[0,3]"]
     )
-    groups = sweep.groups(sweep.members(dqn_w3.get_config("quick"), axes, AGENTS))
+    groups = sweep.groups(sweep.members(dqn_w3.get_config("quick"), axes))
     assert [len(g.members) for g in groups] == [4, 4]
     assert {m.settings.hidden for m in groups[1].members} == {(16,)}
     assert len({g.id for g in groups}) == 2
@@ -107,7 +106,7 @@ def test_group_slots_repeat_each_members_own_seeds_and_pad():
     axes = sweep.parse_axes(["learner.learning_rate=[1e-3,1e-4]", "seed=[0,7]"])
     base = dqn_w3.get_config("quick")
     base.num_seeds = 3
-    (group,) = sweep.groups(sweep.members(base, axes, AGENTS))
+    (group,) = sweep.groups(sweep.members(base, axes))
     slots, starts = sweep.group_slots(group, 5)
     assert starts == [0, 3, 6, 9]
     np.testing.assert_array_equal(slots.seed, [0, 1, 2, 7, 8, 9, 0, 1, 2, 7, 8, 9, 9, 9, 9])

@@ -30,7 +30,7 @@ def settings(**overrides):
         for part in path:
             node = node[part]
         node[leaf] = value
-    return config.validate(c, tuple(train.AGENTS))
+    return config.validate(c)
 
 
 def run_chunks(trainer, state, n):

@@ -15,6 +15,15 @@ from sfagents import networks
 from sfagents.types import Agent, Inputs, Transition
 
 
+def validate(c, env) -> tuple:
+    """Q-learning has no section of its own."""
+    return ()
+
+
+def build(s) -> Agent:
+    return make(s.env.inputs(), s.env.num_actions, hidden=s.hidden, gamma=s.discount, torso=s.torso)
+
+
 def discounts(batch: Transition, gamma) -> jax.Array:
     """gamma_t [B]: gamma, or 0 where s_t is terminal (no bootstrap)."""
     return jnp.where(batch.terminated_t, 0.0, gamma).astype(jnp.float32)

@@ -16,15 +16,83 @@ parameters sit in the params under "frozen", so the optimiser leaves them.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sfagents import gpi, learner, networks
+from sfagents import gpi, learner, library, metrics, networks
 from sfagents.agents.dqn import discounts, epsilon_greedy
-from sfagents.types import Agent, Inputs, Transition
+from sfagents.checks import get_int
+from sfagents.types import Agent, Inputs, PyTree, Transition
+
+FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
+
+
+class Options(NamedTuple):
+    """`config.omega`: library, the SF library GPI executes with; hold_steps, primitive
+    steps a chosen w is held; until_pickup, whether a pickup also ends it."""
+
+    library: str
+    hold_steps: int
+    until_pickup: bool
+
+
+def validate(c, env) -> Options:
+    return Options(
+        str(c.omega.library), get_int(c, "omega.hold_steps", 1), bool(c.omega.until_pickup)
+    )
+
+
+def build(s) -> Agent:
+    """omega over the SF library `omega.library`."""
+    o = s.options
+    member = library.single_network(o.library, "omega.library", s.env.num_features)
+    return make(
+        s.env.inputs(),
+        member.params,
+        member.policies,
+        member.info["hidden"],
+        hold_steps=o.hold_steps,
+        until_pickup=o.until_pickup,
+        hidden=s.hidden,
+        gamma=s.discount,
+        num_actions=s.env.num_actions,
+        library_torso=member.info.get("torso", "mlp"),
+        torso=s.torso,
+    )
+
+
+def fixed_w_evaluation(s) -> tuple[Callable, tuple]:
+    """The program of a run's baselines and its arguments (`library.evaluation`): GPI with
+    each fixed w of FIXED_W on the run's task, scored by the task's reward, 100 episodes
+    per library seed."""
+    lib = library.load(s.options.library)
+    key = jax.random.fold_in(jax.random.key(s.seed), 7)
+    return library.evaluation(
+        lib, FIXED_W, key, 100, env=s.eval_env, env_reward=True, env_params=s.env_params
+    )
+
+
+def export_programs(s) -> list[tuple[Callable, tuple]]:
+    """What `export` runs, compiled with the run's own programs, where a core is free."""
+    return [fixed_w_evaluation(s)]
+
+
+def export(s, params: PyTree, workdir: str) -> None:
+    """A run's baselines (`fixed_w_evaluation`), as `workdir/fixed_w.json`."""
+    del params  # the baselines need only the library
+    run, args = fixed_w_evaluation(s)
+    per_seed = np.asarray(run(*args)).mean(axis=-1)  # [S_lib, K]
+    out = {
+        ",".join(f"{x:g}" for x in w): metrics.mean_sem(per_seed[:, k])
+        for k, w in enumerate(FIXED_W)
+    }
+    metrics.write_json(os.path.join(workdir, "fixed_w.json"), out)
+
 
 PREFERENCES = np.array(
     [[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]], np.float32

@@ -12,15 +12,53 @@ phi_tilde(s, a) (feature learning, paper Exp. 10).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sfagents import gpi, learner, networks, task_inference
+from sfagents import feature_learning, gpi, learner, library, networks, task_inference
+from sfagents.checks import check
 from sfagents.types import Agent, Inputs, Transition
 
 ESTIMATORS = ("online", "closed_form")
+
+
+class Options(NamedTuple):
+    """`config.regress_w`: library, the SF library GPI acts with; estimator, one of
+    ESTIMATORS; features, "" for the true phi or the phi_tilde model the library's SFs
+    were learned on."""
+
+    library: str
+    estimator: str
+    features: str
+
+
+def validate(c, env) -> Options:
+    estimator = c.regress_w.estimator
+    check("regress_w.estimator", estimator, estimator in ESTIMATORS, "'online' or 'closed_form'")
+    return Options(str(c.regress_w.library), estimator, str(c.regress_w.features))
+
+
+def build(s) -> Agent:
+    """Task inference over the SF library `regress_w.library`, on the true phi or on a
+    learned phi_tilde (`regress_w.features`)."""
+    o = s.options
+    model = feature_learning.load_model(o.features) if o.features else None
+    dim = model.dim if model else s.env.num_features
+    member = library.single_network(o.library, "regress_w.library", dim)
+    return make(
+        s.env.inputs(),
+        member.params,
+        member.policies,
+        member.info["hidden"],
+        estimator=o.estimator,
+        features=model,
+        feature_params=model.params if model else None,
+        num_actions=s.env.num_actions,
+        library_torso=member.info.get("torso", "mlp"),
+    )
 
 
 def make(

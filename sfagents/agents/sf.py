@@ -11,13 +11,80 @@ loss = sum over the batch of 1/2 |delta|^2. Greedy evaluation acts by GPI
 
 from __future__ import annotations
 
+import os
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sfagents import gpi, learner, networks, successor_features
+from sfagents import feature_learning, gpi, learner, library, networks, successor_features
 from sfagents.agents.dqn import discounts, epsilon_greedy
-from sfagents.types import Agent, Inputs, Transition
+from sfagents.checks import check
+from sfagents.types import Agent, Inputs, PyTree, Transition
+
+
+class Options(NamedTuple):
+    """`config.sf`: policies, the task vectors w_p of the set [P][D]; features, "" for the
+    environment's phi or a learned phi_tilde model's directory."""
+
+    policies: tuple
+    features: str
+
+
+def validate(c, env) -> Options:
+    """`config.sf`, checked against the environment's feature dimension."""
+    policies, features = c.sf.policies, str(c.sf.features)
+    ok = isinstance(policies, tuple | list) and len(policies) > 0
+    ok = ok and all(isinstance(w, tuple | list) for w in policies)
+    dim = (len(policies[0]) if features else env.num_features) if ok else 0
+    check(
+        "sf.policies",
+        policies,
+        ok and dim > 0 and all(len(p) == dim for p in policies),
+        "a non-empty tuple of task vectors of one length: the environment's num_features="
+        f"{env.num_features} for the true phi, the learned dimension with sf.features",
+    )
+    return Options(tuple(tuple(float(x) for x in w) for w in policies), features)
+
+
+def build(s) -> Agent:
+    """The agent of a run's settings: SFs of the true phi, or of a learned phi_tilde
+    (`sf.features`). GPI is evaluated on env.w when it has the features' dimension, else
+    on the first policy's w."""
+    o = s.options
+    features = feature_learning.load_model(o.features) if o.features else None
+    w = s.w or tuple(np.asarray(s.env_params.w).tolist())
+    eval_w = w if len(w) == len(o.policies[0]) else o.policies[0]
+    return make(
+        s.env.inputs(),
+        o.policies,
+        eval_w,
+        num_actions=s.env.num_actions,
+        hidden=s.hidden,
+        gamma=s.discount,
+        features=features,
+        torso=s.torso,
+    )
+
+
+def export(s, params: PyTree, workdir: str) -> None:
+    """Saves a finished run's networks (host params with a leading [S]) as
+    `workdir/library` (protocol section 4.5)."""
+    o = s.options
+    member = library.make_member(
+        params["sf"],
+        o.policies,
+        s.hidden,
+        num_actions=s.env.num_actions,
+        torso=s.torso,
+        budget={"episodes": s.num_episodes, "episode_length": s.env.episode_length},
+        seeds=list(range(s.seed, s.seed + s.num_seeds)),
+        source=os.path.abspath(workdir),
+    )
+    feature = f"phi_tilde:{os.path.abspath(o.features)}" if o.features else "phi"
+    lib = library.create(member, s.eval_env, feature, s.env_name, s.env_kwargs)
+    library.save(os.path.join(workdir, "library"), lib)
 
 
 def make(
