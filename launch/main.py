@@ -21,32 +21,32 @@ import json
 import os
 import sys
 
+from absl import app, flags, logging
+from ml_collections import config_flags
 
-def _set_cpu_devices(argv: list[str]) -> None:
-    """Must run before JAX is imported: it reads XLA_FLAGS once."""
-    count = str(os.cpu_count() or 1)
+from sfagents import runtime
+
+
+def _cpu_devices(argv: list[str]) -> int:
+    """--cpu_devices=N, else one device per core. Read before absl parses the flags: JAX
+    fixes its device count when it starts, and the runtime must be on before then."""
+    count = os.cpu_count() or 1
     for arg in argv:
         if arg.startswith("--cpu_devices="):
-            count = arg.split("=", 1)[1]
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
+            value = arg.split("=", 1)[1]
+            if value.isdigit() and int(value) >= 1:  # else absl reports it, in one line
+                count = int(value)
+    return count
 
 
-_set_cpu_devices(sys.argv)
-# Compiled programs are kept across runs (a resumed or repeated run starts in seconds);
-# JAX_COMPILATION_CACHE_DIR= (empty) turns it off.
-from launch.zygote import set_compilation_cache_default  # noqa: E402
-
-set_compilation_cache_default()
-
-from absl import app, flags, logging  # noqa: E402
-from ml_collections import config_flags  # noqa: E402
+runtime.enable(cpu_devices=_cpu_devices(sys.argv))
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "Experiment config file[:arg].")
 _WORKDIR = flags.DEFINE_string("workdir", None, "Run directory (created; resumed if it exists).")
 _RESTART = flags.DEFINE_bool("restart", False, "Discard DIR's previous run and start over.")
-flags.DEFINE_integer("cpu_devices", None, "CPU devices for JAX (default: one per core).")
+flags.DEFINE_integer(
+    "cpu_devices", None, "CPU devices for JAX (default: one per core).", lower_bound=1
+)
 _PROGRESS = flags.DEFINE_bool("progress", True, "Show a progress bar.")
 
 

@@ -24,20 +24,11 @@ import subprocess
 import sys
 import threading
 
+from sfagents.runtime.cache import set_compilation_cache_default
+
 # Libraries every run imports; matplotlib for the figures of the GPI evaluations.
 PRELOAD = ("jax", "flax.linen", "optax", "orbax.checkpoint", "ml_collections", "matplotlib")
 PRELOAD_OWN = ("sfagents.train", "sfagents.phi_learning", "sfagents.gpi_eval", "sfagents.plots")
-
-
-def set_compilation_cache_default(env=os.environ) -> None:
-    """Compiled programs are kept across runs in ~/.cache/sfagents/jax unless
-    JAX_COMPILATION_CACHE_DIR says otherwise (empty: no cache). Before JAX is imported."""
-    env.setdefault(
-        "JAX_COMPILATION_CACHE_DIR",
-        os.path.join(os.path.expanduser("~"), ".cache", "sfagents", "jax"),
-    )
-    if not env["JAX_COMPILATION_CACHE_DIR"]:
-        del env["JAX_COMPILATION_CACHE_DIR"]
 
 
 def _exit_code(status: int) -> int:

@@ -1,5 +1,4 @@
-"""sfagents: generalized policy updates (Barreto et al., PNAS 2020) in JAX."""
+"""sfagents: generalized policy updates (Barreto et al., PNAS 2020) in JAX.
 
-from sfagents import compilation as _compilation
-
-_compilation.unroll_threefry()  # same random bits, faster CPU compiles
+Importing it changes nothing in JAX; the launchers turn on `sfagents.runtime`.
+"""

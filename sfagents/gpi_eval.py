@@ -9,7 +9,7 @@ import os
 import jax
 import numpy as np
 
-from sfagents import compilation, library, metrics, plots
+from sfagents import library, metrics, plots, runtime
 
 ANGLES_DEG = tuple(range(-90, 181, 15))  # 19 tasks
 W3 = (1.0, -1.0)
@@ -51,7 +51,7 @@ def evaluate_sets(
         library.evaluation(lib, tasks, jax.random.fold_in(jax.random.key(seed), i), num_episodes)
         for i, lib in enumerate(sets.values())
     ]
-    compilation.side_by_side(programs)  # one program per set (its members' shapes)
+    runtime.side_by_side(programs)  # one program per set (its members' shapes)
     for (name, lib), (run, args) in zip(sets.items(), programs, strict=True):
         path = libraries[name]
         returns = np.asarray(run(*args))  # [S, K, N]

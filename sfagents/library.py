@@ -157,7 +157,7 @@ def evaluation(
     env_reward: bool = False,
 ) -> tuple[Callable, tuple]:
     """`evaluate`'s program and its arguments, uncalled: `run(*args)` is its returns (so
-    several can compile side by side first, `compilation.side_by_side`)."""
+    several can compile side by side first, `runtime.side_by_side`)."""
     tasks = np.asarray(check_tasks(library, tasks))
     env = env or EnvParams(**{**_env_dict(library.env), "episode_length": 50})
     nets = tuple(_net(m) for m in library.members)

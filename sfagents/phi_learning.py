@@ -22,8 +22,8 @@ import os
 import jax
 import numpy as np
 
-from sfagents import compilation, feature_learning, metrics, parallel, train
 from sfagents import config as config_lib
+from sfagents import feature_learning, metrics, parallel, runtime, train
 from sfagents.envs.scavenger import EnvParams
 
 
@@ -117,7 +117,7 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
         env = EnvParams(episode_length=s.episode_length)
         heldout = [_heldout(feature_learning.model(dim, s.hidden), env) for dim in todo]
         shapes = jax.eval_shape(regress, seeds)  # with its out_shardings
-        compilation.side_by_side(
+        runtime.side_by_side(
             [(regress, (seeds,))]
             + [(h, (out[0], seeds)) for h, out in zip(heldout, shapes, strict=True)]
         )

@@ -26,12 +26,12 @@ import tqdm
 from sfagents import (
     actor,
     checkpointing,
-    compilation,
     feature_learning,
     learner,
     library,
     metrics,
     parallel,
+    runtime,
 )
 from sfagents.agents import dqn, omega, regress_w, sf
 from sfagents.config import Settings
@@ -242,7 +242,7 @@ class Trainer:
             num_evals=parallel.replicated(self.mesh),
         )
         self._init = jax.jit(self._init_fn, out_shardings=self._state_shardings)
-        final_jit = compilation.jit_once if s.final_eval_unoptimised else jax.jit
+        final_jit = runtime.jit_once if s.final_eval_unoptimised else jax.jit
         self._final = final_jit(jax.vmap(self._final_one))
 
     # -- state -----------------------------------------------------------------------------
@@ -300,14 +300,14 @@ class Trainer:
         by side, one thread each, before the first is needed; later calls find them compiled.
 
         Otherwise a run compiles them one after the other as it first calls them, each on
-        one core (`compilation.side_by_side`). The programs are the same, so are the numbers.
+        one core (`runtime.side_by_side`, which the launchers turn on). Same programs, same numbers.
         """
         args = self._init_args()
         state = jax.eval_shape(self._init, *args)  # shapes with the init's out_shardings
         programs = [(self._chunk, (state, self._hypers)), (self._init, args)]
         if self.settings.final_eval_episodes > 0:
             programs.append((self._final, (state.seeds.learner.params, *self._final_args())))
-        compilation.side_by_side(programs + list(extra))
+        runtime.side_by_side(programs + list(extra))
 
     # -- the chunk -------------------------------------------------------------------------
     def _seed_chunk(self, seed: SeedState, env_steps: jax.Array, hypers: dict):

@@ -399,6 +399,7 @@ BAD_INPUT = [
         [f"--config={ROOT}/configs/phi_learning.py", "--config.phi_learning.model=nowhere"],
         ["phi_learning.model", "nowhere", "not found"],
     ),
+    ("cpu_devices_zero", ["--cpu_devices=0"], ["cpu_devices", "0"]),
     ("missing_workdir", ["--no-workdir"], ["--workdir"]),
     ("missing_config", ["--no-config"], ["--config"]),
     (

@@ -18,9 +18,10 @@ import numpy as np
 import pytest
 from compiles import Compiles
 
-from sfagents import compilation, library, networks
+from sfagents import library, networks
 from sfagents.envs.scavenger import EnvParams
 from sfagents.library import LibraryError
+from sfagents.runtime.programs import compile_side_by_side
 
 HIDDEN = (8, 16)
 NUM_ACTIONS = 4
@@ -222,7 +223,7 @@ def test_libraries_of_the_same_shapes_share_one_evaluation_program():
     programs = [library.evaluation(lib, tasks, key, num_episodes=6) for lib in (a, b)]
     assert programs[0][0] is programs[1][0]
     with Compiles() as compiled:
-        compilation.side_by_side(programs)
+        compile_side_by_side(programs)
     assert compiled.count == 1
     returns_a, returns_b = (np.asarray(run(*args)) for run, args in programs)
     assert not np.array_equal(returns_a, returns_b)  # the networks are data, not constants

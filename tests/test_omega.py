@@ -17,10 +17,11 @@ from launcher import launch
 from spec_reference import nonzero_inputs
 
 from configs import omega as omega_config
-from sfagents import actor, compilation, config, gpi, learner, networks, train
+from sfagents import actor, config, gpi, learner, networks, train
 from sfagents.agents import dqn, omega
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import EnvParams
+from sfagents.runtime import programs
 from sfagents.types import Transition
 
 ENV = EnvParams()
@@ -518,7 +519,7 @@ def test_fixed_w_baselines_compile_with_the_run_and_not_after(sf_library, tmp_pa
         )
     assert len(handed) == 1
     with Compiles() as before:
-        compilation.side_by_side(handed)
+        programs.compile_side_by_side(handed)
     assert "jit(gpi_returns)" in before.names
     with Compiles() as after:
         train.export_fixed_w(s, None, str(tmp_path))

@@ -11,10 +11,11 @@ import pytest
 from compiles import Compiles
 
 from configs import dqn_w3
-from sfagents import actor, checkpointing, compilation, config, parallel, train
+from sfagents import actor, checkpointing, config, parallel, runtime, train
 from sfagents.agents import dqn
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import EnvParams
+from sfagents.runtime import programs
 
 
 def settings(**overrides):
@@ -159,12 +160,12 @@ def test_scanned_rollout_equals_python_loop(num_envs, num_steps, start):
 
 
 def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
-    """`train.final_eval_unoptimised` (`compilation.jit_once`: LLVM at -O0) scores a trained
-    state exactly as the default optimised build does."""
+    """`train.final_eval_unoptimised` (`runtime.jit_once`: LLVM at -O0 where the runtime is
+    enabled) scores a trained state exactly as the default optimised build does."""
     s = settings(**{"train.final_eval_episodes": 8, "train.final_eval_unoptimised": True})
     built = []
-    jit_once = compilation.jit_once
-    monkeypatch.setattr(compilation, "jit_once", lambda f: built.append(f) or jit_once(f))
+    unoptimised = programs.jit_unoptimised
+    monkeypatch.setattr(runtime, "jit_once", lambda f: built.append(f) or unoptimised(f))
     trainer = train.Trainer(s)
     state, _ = run_chunks(trainer, trainer.init(), 2)
     unoptimised = trainer.final_evaluation(state)
