@@ -16,10 +16,12 @@ otherwise. Compiled programs are cached in ~/.cache/sfagents/jax
 
 from __future__ import annotations
 
-import functools
 import json
 import os
+import shutil
 import sys
+from collections.abc import Callable
+from typing import NamedTuple
 
 from absl import app, flags, logging
 from ml_collections import config_flags
@@ -109,25 +111,97 @@ def resolved(config) -> dict:
     return json.loads(json.dumps(config.to_dict()))
 
 
+def refuse_changed(workdir: str, data: dict, discard: str = "it") -> None:
+    """Exits 2 with one line naming the fields (old -> new) where DIR/config.json differs
+    from `data`; nothing where DIR holds no config.json."""
+    path = os.path.join(workdir, "config.json")
+    if not os.path.exists(path):
+        return
+    with open(path) as f:
+        diff = config_diff(json.load(f), data)
+    if diff:
+        fail(
+            f"{workdir} holds a run with a different config: {', '.join(diff)}; "
+            f"pass --restart to discard {discard} and start over"
+        )
+
+
+def _report_json(results: dict, workdir: str) -> str:
+    del workdir
+    return json.dumps(results, indent=2, sort_keys=True)
+
+
+class Job(NamedTuple):
+    """A kind of job (`config.job`). `validate(config, workdir)` checks all its input
+    before anything is written, ends bad input with `fail`, and returns what `run` needs;
+    `run(config, workdir, checked)` does the job (resuming what it can) and returns its
+    results, the contents of DIR/results.json; `clear(workdir)` removes a previous run's
+    outputs (--restart); `report(results, workdir)` is what the command prints of them."""
+
+    validate: Callable
+    run: Callable[..., dict]
+    clear: Callable[[str], None]
+    report: Callable[[dict, str], str] = _report_json
+
+
 def main(argv):
+    """Every kind of job: its checks, then one config diff, finished-run and --restart rule."""
     del argv
     logging.set_verbosity(logging.WARNING)
-    from sfagents import config as config_lib
-    from sfagents import metrics, parallel, train
+    from sfagents import metrics
 
     config = _CONFIG.value
     workdir = _WORKDIR.value
     if not workdir:
         fail("--workdir is required: the run directory to create or resume")
-    if config.job == "gpi_eval":
-        return run_gpi_eval(config, workdir)
-    if config.job in ("phi_learning", "phi_features"):
-        return run_phi_learning(config, workdir)
-    if config.job != "train":
-        fail(
-            f"config.job={config.job!r} is invalid: allowed 'train', 'gpi_eval', "
-            "'phi_learning', 'phi_features'"
-        )
+    job = JOBS.get(config.job)
+    if job is None:
+        fail(f"config.job={config.job!r} is invalid: allowed {', '.join(map(repr, JOBS))}")
+    checked = job.validate(config, workdir)
+    data = resolved(config)
+    config_path = os.path.join(workdir, "config.json")
+    if os.path.exists(config_path) and not _RESTART.value:
+        refuse_changed(workdir, data)
+        results_path = os.path.join(workdir, "results.json")
+        if os.path.exists(results_path):  # finished: its results, nothing run again
+            with open(results_path) as f:
+                print(job.report(json.load(f), workdir))
+            return 0
+    if _RESTART.value:
+        job.clear(workdir)
+    os.makedirs(workdir, exist_ok=True)
+    metrics.write_json(config_path, data)
+    return run_job(job, config, workdir, checked)
+
+
+def run_job(job: Job, config, workdir: str, checked) -> int:
+    """Runs a job; prints its results (0), or reports a stop by signal (128 + signum)."""
+    from sfagents import train
+
+    try:
+        results = job.run(config, workdir, checked)
+    except train.RunError as error:
+        fail(str(error))
+    except train.Stop as stop:
+        print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
+        return 128 + stop.signum
+    print(job.report(results, workdir))
+    return 0
+
+
+def _remove(workdir: str) -> None:
+    if os.path.isdir(workdir):
+        shutil.rmtree(workdir)
+
+
+# -- train: one agent's training run -----------------------------------------------------------
+
+
+def validate_train(config, workdir: str):
+    del workdir
+    from sfagents import config as config_lib
+    from sfagents import parallel, train
+
     try:
         settings = config_lib.validate(config, tuple(train.AGENTS))
         mesh = parallel.seed_mesh(settings.num_seeds, settings.num_devices)
@@ -135,97 +209,79 @@ def main(argv):
         train.AGENTS[settings.agent](settings)  # e.g. omega loads its SF library here
     except (config_lib.ConfigError, ValueError) as error:
         fail(str(error))
-    data = resolved(config)
-    config_path = os.path.join(workdir, "config.json")
-    if os.path.exists(config_path) and not _RESTART.value:
-        with open(config_path) as f:
-            old = json.load(f)
-        diff = config_diff(old, data)
-        if diff:
-            fail(
-                f"{workdir} holds a run with a different config: {', '.join(diff)}; "
-                "pass --restart to discard it and start over"
-            )
-        results_path = os.path.join(workdir, "results.json")
-        if os.path.exists(results_path):
-            with open(results_path) as f:
-                print(f.read().strip())
-            return 0
-    if _RESTART.value:
-        train.clear(workdir)
-    os.makedirs(workdir, exist_ok=True)
-    metrics.write_json(config_path, data)
-    return run_job(lambda: train.run(settings, workdir, progress=_PROGRESS.value))
+    return settings
 
 
-def run_job(job) -> int:
-    """Runs a training job; prints its results (0), or reports a stop by signal (128 + signum)."""
+def run_train(config, workdir: str, settings) -> dict:
+    del config
     from sfagents import train
 
-    try:
-        results = job()
-    except train.RunError as error:
-        fail(str(error))
-    except train.Stop as stop:
-        print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
-        return 128 + stop.signum
-    print(json.dumps(results, indent=2, sort_keys=True))
-    return 0
+    return train.run(settings, workdir, progress=_PROGRESS.value)
 
 
-def run_phi_learning(config, workdir: str) -> int:
-    """The learned-features pipeline (configs/phi_learning.py): three resumable stages; or
-    its first stage for several dimensions together (configs/phi_features.py)."""
+def clear_train(workdir: str) -> None:
+    from sfagents import train
+
+    train.clear(workdir)
+
+
+# -- phi_learning, phi_features: the learned-features pipeline ---------------------------------
+
+
+def validate_phi_learning(config, workdir: str) -> None:
+    """configs/phi_learning.py: three resumable stages."""
     from sfagents import config as config_lib
-    from sfagents import metrics, phi_learning, train
+    from sfagents import phi_learning, train
 
-    if config.job == "phi_features":
-        dims = tuple(config.phi_learning.dims)
-        if not dims or len(set(dims)) != len(dims) or not all(_positive(d) for d in dims):
-            fail(f"config.phi_learning.dims={dims!r} is invalid: allowed distinct ints >= 1")
-        run = phi_learning.run_features
-    else:
-        dim = config.phi_learning.dim
-        if not _positive(dim):
-            fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
-        if config.phi_learning.model:
-            try:
-                phi_learning.train_features(config, workdir)  # reads the model's dimension
-            except ValueError as error:
-                fail(str(error))
+    dim = config.phi_learning.dim
+    if not _positive(dim):
+        fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
+    if config.phi_learning.model:
         try:
-            for stage in phi_learning.stage_configs(config, workdir):
-                if stage.agent == "sf":  # the regress_w stage needs files made by earlier stages
-                    config_lib.validate(stage, tuple(train.AGENTS))
-        except config_lib.ConfigError as error:
+            phi_learning.train_features(config, workdir)  # reads the model's dimension
+        except ValueError as error:
             fail(str(error))
-        run = functools.partial(phi_learning.run, progress=_PROGRESS.value)
-    config_path = os.path.join(workdir, "config.json")
-    data = resolved(config)
-    if os.path.exists(config_path) and not _RESTART.value:
-        with open(config_path) as f:
-            diff = config_diff(json.load(f), data)
-        if diff:
-            fail(
-                f"{workdir} holds a run with a different config: {', '.join(diff)}; "
-                "pass --restart to discard it and start over"
-            )
-    if _RESTART.value and os.path.isdir(workdir):
-        import shutil
+    try:
+        for stage in phi_learning.stage_configs(config, workdir):
+            if stage.agent == "sf":  # the regress_w stage needs files made by earlier stages
+                config_lib.validate(stage, tuple(train.AGENTS))
+    except config_lib.ConfigError as error:
+        fail(str(error))
 
-        shutil.rmtree(workdir)
-    os.makedirs(workdir, exist_ok=True)
-    metrics.write_json(config_path, data)
-    return run_job(lambda: run(config, workdir))
+
+def run_phi_learning(config, workdir: str, checked) -> dict:
+    del checked
+    from sfagents import phi_learning
+
+    return phi_learning.run(config, workdir, progress=_PROGRESS.value)
+
+
+def validate_phi_features(config, workdir: str) -> None:
+    """configs/phi_features.py: the pipeline's first stage for several dimensions together."""
+    del workdir
+    dims = tuple(config.phi_learning.dims)
+    if not dims or len(set(dims)) != len(dims) or not all(_positive(d) for d in dims):
+        fail(f"config.phi_learning.dims={dims!r} is invalid: allowed distinct ints >= 1")
+
+
+def run_phi_features(config, workdir: str, checked) -> dict:
+    del checked
+    from sfagents import phi_learning
+
+    return phi_learning.run_features(config, workdir)
 
 
 def _positive(n) -> bool:
     return isinstance(n, int) and not isinstance(n, bool) and n >= 1
 
 
-def run_gpi_eval(config, workdir: str) -> int:
-    """Evaluates saved SF libraries (configs/gpi_eval.py); checks every library first."""
-    from sfagents import gpi_eval, library, metrics
+# -- gpi_eval: saved SF libraries evaluated ----------------------------------------------------
+
+
+def validate_gpi_eval(config, workdir: str) -> dict[str, str]:
+    """configs/gpi_eval.py: checks every library first; returns them by name."""
+    del workdir
+    from sfagents import gpi_eval, library
 
     libraries = {}
     for entry in config.gpi_eval.libraries:
@@ -243,19 +299,33 @@ def run_gpi_eval(config, workdir: str) -> int:
     episodes = config.gpi_eval.num_episodes
     if not isinstance(episodes, int) or episodes < 1:
         fail(f"config.gpi_eval.num_episodes={episodes!r} is invalid: allowed an int >= 1")
-    os.makedirs(workdir, exist_ok=True)
-    metrics.write_json(os.path.join(workdir, "config.json"), resolved(config))
-    results = gpi_eval.evaluate_sets(
-        libraries, episodes, config.seed, workdir, config.gpi_eval.figure
+    return libraries
+
+
+def run_gpi_eval(config, workdir: str, libraries: dict[str, str]) -> dict:
+    from sfagents import gpi_eval
+
+    return gpi_eval.evaluate_sets(
+        libraries, config.gpi_eval.num_episodes, config.seed, workdir, config.gpi_eval.figure
     )
-    for name, r in results["sets"].items():
-        w3 = r["w3"]
-        print(
-            f"{name}: w3 {w3['mean']:.3f} +- {w3['sem']:.3f} ({w3['n_seeds']} seeds); "
-            f"19 tasks " + " ".join(f"{m:.2f}" for m in r["task_means"])
-        )
-    print(f"results: {os.path.join(workdir, 'results.json')}")
-    return 0
+
+
+def report_gpi_eval(results: dict, workdir: str) -> str:
+    """A line per set (w3, then the 19 tasks' means) and where the results are."""
+    lines = [
+        f"{name}: w3 {r['w3']['mean']:.3f} +- {r['w3']['sem']:.3f} ({r['w3']['n_seeds']} "
+        "seeds); 19 tasks " + " ".join(f"{m:.2f}" for m in r["task_means"])
+        for name, r in results["sets"].items()
+    ]
+    return "\n".join([*lines, f"results: {os.path.join(workdir, 'results.json')}"])
+
+
+JOBS = {
+    "train": Job(validate_train, run_train, clear_train),
+    "gpi_eval": Job(validate_gpi_eval, run_gpi_eval, _remove, report_gpi_eval),
+    "phi_learning": Job(validate_phi_learning, run_phi_learning, _remove),
+    "phi_features": Job(validate_phi_features, run_phi_features, _remove),
+}
 
 
 if __name__ == "__main__":

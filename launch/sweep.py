@@ -21,7 +21,6 @@ command in every process to resume from the last checkpoint.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
@@ -29,7 +28,7 @@ import sys
 from absl import app, flags, logging
 
 from launch import main as launch_main  # its flags (--config, --workdir, ...) and set-up
-from launch.main import config_diff, fail, resolved
+from launch.main import fail, refuse_changed, resolved
 
 _SWEEP = flags.DEFINE_multi_string("sweep", [], "An axis: field=[v1,v2,...] or field=range(a,b).")
 _COORDINATOR = flags.DEFINE_string("coordinator_address", None, "host:port of process 0.")
@@ -68,7 +67,7 @@ def main(argv):
         fail(str(error))
     if not launch_main._RESTART.value:
         for m in members:
-            refuse_changed(workdir, m)
+            refuse_changed(os.path.join(workdir, m.name), resolved(m.config), "the sweep")
     writer = cluster is None or cluster.process_id == 0
     if launch_main._RESTART.value and writer:
         clear(workdir, members)
@@ -94,18 +93,6 @@ def main(argv):
         distributed.barrier("done", _PEER_TIMEOUT.value)
         watchdog.stop()
     return code
-
-
-def refuse_changed(workdir: str, member) -> None:
-    path = os.path.join(workdir, member.name, "config.json")
-    if os.path.exists(path):
-        with open(path) as f:
-            diff = config_diff(json.load(f), resolved(member.config))
-        if diff:
-            fail(
-                f"{os.path.dirname(path)} holds a run with a different config: "
-                f"{', '.join(diff)}; pass --restart to discard the sweep and start over"
-            )
 
 
 def clear(workdir: str, members) -> None:

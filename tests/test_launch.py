@@ -399,6 +399,11 @@ BAD_INPUT = [
         [f"--config={ROOT}/configs/phi_learning.py", "--config.phi_learning.model=nowhere"],
         ["phi_learning.model", "nowhere", "not found"],
     ),
+    (
+        "unknown_job",
+        ["--config.job=nope"],
+        ["config.job", "'nope'", "'train', 'gpi_eval', 'phi_learning', 'phi_features'"],
+    ),
     ("cpu_devices_zero", ["--cpu_devices=0"], ["cpu_devices", "0"]),
     ("missing_workdir", ["--no-workdir"], ["--workdir"]),
     ("missing_config", ["--no-config"], ["--config"]),
