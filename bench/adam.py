@@ -49,6 +49,9 @@ def settings(run: str):
 
 def main(argv):
     del argv
+    from sfagents import runtime
+
+    runtime.enable()  # as the launchers run: precompile side by side, unrolled threefry
     import jax
     import optax
 

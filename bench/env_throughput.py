@@ -40,6 +40,7 @@ import numpy as np
 from absl import app, flags
 
 from bench import numpy_scavenger
+from sfagents import runtime
 from sfagents.envs import scavenger, wrappers
 from sfagents.envs.scavenger import EnvParams
 
@@ -131,6 +132,7 @@ def _fmt(rate: float) -> str:
 
 def main(argv):
     del argv
+    runtime.enable()  # as the launchers run: the unrolled threefry
     params = EnvParams()  # reference protocol, linear task, 50-step episodes
     sizes = [int(s) for s in _SIZES.value]
     repeats = _REPEATS.value

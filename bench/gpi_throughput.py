@@ -23,6 +23,9 @@ _SEEDS = flags.DEFINE_integer("seeds", 10, "Seeds of the library.")
 
 def main(argv):
     del argv
+    from sfagents import runtime
+
+    runtime.enable()  # as the launchers run
     import jax
     import jax.numpy as jnp
 

@@ -68,6 +68,9 @@ def _median_time(fn, repeats: int) -> tuple[float, float, float]:
 
 
 def worker() -> dict:
+    from sfagents import runtime
+
+    runtime.enable()  # as the launchers run
     import jax
 
     from configs import dqn_w3, sf_library
