@@ -1,17 +1,20 @@
-"""One training run from a config file.
+"""One job from a config file: `config.job` is train, gpi_eval, phi_learning or phi_features.
 
   python -m launch.main --config=configs/dqn_w3.py[:quick] --workdir=DIR [--config.a.b=value ...]
 
-Running the same command on an existing DIR resumes from its latest
-checkpoint; on a finished DIR it prints the results and exits 0. A config that
-differs from DIR/config.json is refused (naming the fields) unless --restart
-is given, which starts over. Bad input (an unknown field, a wrong type, an
-out-of-range value) exits with status 2 and one line, and writes nothing.
+Every kind of job (`JOBS`) follows the same rules. Running the same command on
+an existing DIR resumes it (a training run from its latest checkpoint); on a
+finished DIR it prints the results and exits 0. A config that differs from
+DIR/config.json is refused (naming the fields) unless --restart is given,
+which starts over. Bad input (an unknown field, a wrong type, an out-of-range
+value) exits with status 2 and one line, and writes nothing.
 
-JAX gets as many CPU devices as this machine has cores (so seeds shard over
-them) unless XLA_FLAGS already sets a device count or --cpu_devices says
-otherwise. Compiled programs are cached in ~/.cache/sfagents/jax
-(JAX_COMPILATION_CACHE_DIR overrides it; set it empty to turn the cache off).
+The launcher turns on `sfagents.runtime` (compile-time changes that keep every
+number). JAX gets as many CPU devices as this machine has cores (so seeds shard
+over them) unless XLA_FLAGS or JAX_NUM_CPU_DEVICES already sets a device count
+or --cpu_devices says otherwise. Compiled programs are cached in
+~/.cache/sfagents/jax (JAX_COMPILATION_CACHE_DIR overrides it; set it empty to
+turn the cache off).
 """
 
 from __future__ import annotations
