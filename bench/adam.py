@@ -28,7 +28,7 @@ _PHI_MODEL = flags.DEFINE_string("phi_model", None, "phi_4: a phi_features job's
 
 def settings(run: str):
     from configs import dqn_w3, phi_learning, sf_library
-    from sfagents import config, train
+    from sfagents import config
     from sfagents import phi_learning as stages
 
     if run == "sf_12":
@@ -49,6 +49,9 @@ def settings(run: str):
 
 def main(argv):
     del argv
+    from sfagents import runtime
+
+    runtime.enable()  # as the launchers run: precompile side by side, unrolled threefry
     import jax
     import optax
 

@@ -40,6 +40,7 @@ import numpy as np
 from absl import app, flags
 
 from bench import numpy_scavenger
+from sfagents import runtime
 from sfagents.envs import base, scavenger, wrappers
 
 _REPEATS = flags.DEFINE_integer("repeats", 5, "Timed calls per size (after one warm-up call).")
@@ -141,6 +142,7 @@ def _fmt(rate: float) -> str:
 
 def main(argv):
     del argv
+    runtime.enable()  # as the launchers run: the unrolled threefry
     env = scavenger.Scavenger()  # reference protocol, linear task, 50-step episodes
     params = env.default_params()  # w3 = (1, -1)
     sizes = [int(s) for s in _SIZES.value]

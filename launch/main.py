@@ -1,52 +1,57 @@
-"""One training run from a config file.
+"""One job from a config file: `config.job` is train, gpi_eval, phi_learning or phi_features.
 
   python -m launch.main --config=configs/dqn_w3.py[:quick] --workdir=DIR [--config.a.b=value ...]
 
-Running the same command on an existing DIR resumes from its latest
-checkpoint; on a finished DIR it prints the results and exits 0. A config that
-differs from DIR/config.json is refused (naming the fields) unless --restart
-is given, which starts over. Bad input (an unknown field, a wrong type, an
-out-of-range value) exits with status 2 and one line, and writes nothing.
+Every kind of job (`JOBS`) follows the same rules. Running the same command on
+an existing DIR resumes it (a training run from its latest checkpoint); on a
+finished DIR it prints the results and exits 0. A config that differs from
+DIR/config.json is refused (naming the fields) unless --restart is given,
+which starts over. Bad input (an unknown field, a wrong type, an out-of-range
+value) exits with status 2 and one line, and writes nothing.
 
-JAX gets as many CPU devices as this machine has cores (so seeds shard over
-them) unless XLA_FLAGS already sets a device count or --cpu_devices says
-otherwise. Compiled programs are cached in ~/.cache/sfagents/jax
-(JAX_COMPILATION_CACHE_DIR overrides it; set it empty to turn the cache off).
+The launcher turns on `sfagents.runtime` (compile-time changes that keep every
+number). JAX gets as many CPU devices as this machine has cores (so seeds shard
+over them) unless XLA_FLAGS or JAX_NUM_CPU_DEVICES already sets a device count
+or --cpu_devices says otherwise. Compiled programs are cached in
+~/.cache/sfagents/jax (JAX_COMPILATION_CACHE_DIR overrides it; set it empty to
+turn the cache off).
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import os
+import shutil
 import sys
+from collections.abc import Callable
+from typing import NamedTuple
+
+from absl import app, flags, logging
+from ml_collections import config_flags
+
+from sfagents import runtime
 
 
-def _set_cpu_devices(argv: list[str]) -> None:
-    """Must run before JAX is imported: it reads XLA_FLAGS once."""
-    count = str(os.cpu_count() or 1)
+def _cpu_devices(argv: list[str]) -> int:
+    """--cpu_devices=N, else one device per core. Read before absl parses the flags: JAX
+    fixes its device count when it starts, and the runtime must be on before then."""
+    count = os.cpu_count() or 1
     for arg in argv:
         if arg.startswith("--cpu_devices="):
-            count = arg.split("=", 1)[1]
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
+            value = arg.split("=", 1)[1]
+            if value.isdigit() and int(value) >= 1:  # else absl reports it, in one line
+                count = int(value)
+    return count
 
 
-_set_cpu_devices(sys.argv)
-# Compiled programs are kept across runs (a resumed or repeated run starts in seconds);
-# JAX_COMPILATION_CACHE_DIR= (empty) turns it off.
-from launch.zygote import set_compilation_cache_default  # noqa: E402
-
-set_compilation_cache_default()
-
-from absl import app, flags, logging  # noqa: E402
-from ml_collections import config_flags  # noqa: E402
+runtime.enable(cpu_devices=_cpu_devices(sys.argv))
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "Experiment config file[:arg].")
 _WORKDIR = flags.DEFINE_string("workdir", None, "Run directory (created; resumed if it exists).")
 _RESTART = flags.DEFINE_bool("restart", False, "Discard DIR's previous run and start over.")
-flags.DEFINE_integer("cpu_devices", None, "CPU devices for JAX (default: one per core).")
+flags.DEFINE_integer(
+    "cpu_devices", None, "CPU devices for JAX (default: one per core).", lower_bound=1
+)
 _PROGRESS = flags.DEFINE_bool("progress", True, "Show a progress bar.")
 
 
@@ -109,123 +114,177 @@ def resolved(config) -> dict:
     return json.loads(json.dumps(config.to_dict()))
 
 
+def refuse_changed(workdir: str, data: dict, discard: str = "it") -> None:
+    """Exits 2 with one line naming the fields (old -> new) where DIR/config.json differs
+    from `data`; nothing where DIR holds no config.json."""
+    path = os.path.join(workdir, "config.json")
+    if not os.path.exists(path):
+        return
+    with open(path) as f:
+        diff = config_diff(json.load(f), data)
+    if diff:
+        fail(
+            f"{workdir} holds a run with a different config: {', '.join(diff)}; "
+            f"pass --restart to discard {discard} and start over"
+        )
+
+
+def _report_json(results: dict, workdir: str) -> str:
+    del workdir
+    return json.dumps(results, indent=2, sort_keys=True)
+
+
+class Job(NamedTuple):
+    """A kind of job (`config.job`). `validate(config, workdir)` checks all its input
+    before anything is written, ends bad input with `fail`, and returns what `run` needs;
+    `run(config, workdir, checked)` does the job (resuming what it can) and returns its
+    results, the contents of DIR/results.json; `clear(workdir)` removes a previous run's
+    outputs (--restart); `report(results, workdir)` is what the command prints of them."""
+
+    validate: Callable
+    run: Callable[..., dict]
+    clear: Callable[[str], None]
+    report: Callable[[dict, str], str] = _report_json
+
+
 def main(argv):
+    """Every kind of job: its checks, then one config diff, finished-run and --restart rule."""
     del argv
     logging.set_verbosity(logging.WARNING)
-    from sfagents import config as config_lib
-    from sfagents import metrics, parallel, train
+    from sfagents import metrics
 
     config = _CONFIG.value
     workdir = _WORKDIR.value
     if not workdir:
         fail("--workdir is required: the run directory to create or resume")
-    if config.job == "gpi_eval":
-        return run_gpi_eval(config, workdir)
-    if config.job in ("phi_learning", "phi_features"):
-        return run_phi_learning(config, workdir)
-    if config.job != "train":
-        fail(
-            f"config.job={config.job!r} is invalid: allowed 'train', 'gpi_eval', "
-            "'phi_learning', 'phi_features'"
-        )
-    try:
-        settings = config_lib.validate(config, tuple(train.AGENTS))
-        mesh = parallel.seed_mesh(settings.num_seeds, settings.num_devices)
-        train.check_seed_groups(settings.seed_groups, settings.num_seeds, mesh.size)
-        train.AGENTS[settings.agent](settings)  # e.g. omega loads its SF library here
-    except (config_lib.ConfigError, ValueError) as error:
-        fail(str(error))
+    job = JOBS.get(config.job)
+    if job is None:
+        fail(f"config.job={config.job!r} is invalid: allowed {', '.join(map(repr, JOBS))}")
+    checked = job.validate(config, workdir)
     data = resolved(config)
     config_path = os.path.join(workdir, "config.json")
     if os.path.exists(config_path) and not _RESTART.value:
-        with open(config_path) as f:
-            old = json.load(f)
-        diff = config_diff(old, data)
-        if diff:
-            fail(
-                f"{workdir} holds a run with a different config: {', '.join(diff)}; "
-                "pass --restart to discard it and start over"
-            )
+        refuse_changed(workdir, data)
         results_path = os.path.join(workdir, "results.json")
-        if os.path.exists(results_path):
+        if os.path.exists(results_path):  # finished: its results, nothing run again
             with open(results_path) as f:
-                print(f.read().strip())
+                print(job.report(json.load(f), workdir))
             return 0
     if _RESTART.value:
-        train.clear(workdir)
+        job.clear(workdir)
     os.makedirs(workdir, exist_ok=True)
     metrics.write_json(config_path, data)
-    return run_job(lambda: train.run(settings, workdir, progress=_PROGRESS.value))
+    return run_job(job, config, workdir, checked)
 
 
-def run_job(job) -> int:
-    """Runs a training job; prints its results (0), or reports a stop by signal (128 + signum)."""
+def run_job(job: Job, config, workdir: str, checked) -> int:
+    """Runs a job; prints its results (0), or reports a stop by signal (128 + signum)."""
     from sfagents import train
 
     try:
-        results = job()
+        results = job.run(config, workdir, checked)
     except train.RunError as error:
         fail(str(error))
     except train.Stop as stop:
         print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
         return 128 + stop.signum
-    print(json.dumps(results, indent=2, sort_keys=True))
+    print(job.report(results, workdir))
     return 0
 
 
-def run_phi_learning(config, workdir: str) -> int:
-    """The learned-features pipeline (configs/phi_learning.py): three resumable stages; or
-    its first stage for several dimensions together (configs/phi_features.py)."""
-    from sfagents import config as config_lib
-    from sfagents import metrics, phi_learning, train
-
-    if config.job == "phi_features":
-        dims = tuple(config.phi_learning.dims)
-        if not dims or len(set(dims)) != len(dims) or not all(_positive(d) for d in dims):
-            fail(f"config.phi_learning.dims={dims!r} is invalid: allowed distinct ints >= 1")
-        run = phi_learning.run_features
-    else:
-        dim = config.phi_learning.dim
-        if not _positive(dim):
-            fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
-        if config.phi_learning.model:
-            try:
-                phi_learning.train_features(config, workdir)  # reads the model's dimension
-            except ValueError as error:
-                fail(str(error))
-        try:
-            for stage in phi_learning.stage_configs(config, workdir):
-                if stage.agent == "sf":  # the regress_w stage needs files made by earlier stages
-                    config_lib.validate(stage, tuple(train.AGENTS))
-        except config_lib.ConfigError as error:
-            fail(str(error))
-        run = functools.partial(phi_learning.run, progress=_PROGRESS.value)
-    config_path = os.path.join(workdir, "config.json")
-    data = resolved(config)
-    if os.path.exists(config_path) and not _RESTART.value:
-        with open(config_path) as f:
-            diff = config_diff(json.load(f), data)
-        if diff:
-            fail(
-                f"{workdir} holds a run with a different config: {', '.join(diff)}; "
-                "pass --restart to discard it and start over"
-            )
-    if _RESTART.value and os.path.isdir(workdir):
-        import shutil
-
+def _remove(workdir: str) -> None:
+    if os.path.isdir(workdir):
         shutil.rmtree(workdir)
-    os.makedirs(workdir, exist_ok=True)
-    metrics.write_json(config_path, data)
-    return run_job(lambda: run(config, workdir))
+
+
+# -- train: one agent's training run -----------------------------------------------------------
+
+
+def validate_train(config, workdir: str):
+    del workdir
+    from sfagents import agents, parallel, train
+    from sfagents import config as config_lib
+
+    try:
+        settings = config_lib.validate(config)
+        mesh = parallel.seed_mesh(settings.num_seeds, settings.num_devices)
+        train.check_seed_groups(settings.seed_groups, settings.num_seeds, mesh.size)
+        agents.build(settings)  # e.g. omega loads its SF library here
+    except (config_lib.ConfigError, ValueError) as error:
+        fail(str(error))
+    return settings
+
+
+def run_train(config, workdir: str, settings) -> dict:
+    del config
+    from sfagents import train
+
+    return train.run(settings, workdir, progress=_PROGRESS.value)
+
+
+def clear_train(workdir: str) -> None:
+    from sfagents import train
+
+    train.clear(workdir)
+
+
+# -- phi_learning, phi_features: the learned-features pipeline ---------------------------------
+
+
+def validate_phi_learning(config, workdir: str) -> None:
+    """configs/phi_learning.py: three resumable stages."""
+    from sfagents import config as config_lib
+    from sfagents import phi_learning
+
+    dim = config.phi_learning.dim
+    if not _positive(dim):
+        fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
+    if config.phi_learning.model:
+        try:
+            phi_learning.train_features(config, workdir)  # reads the model's dimension
+        except ValueError as error:
+            fail(str(error))
+    try:
+        for stage in phi_learning.stage_configs(config, workdir):
+            if stage.agent == "sf":  # the regress_w stage needs files made by earlier stages
+                config_lib.validate(stage)
+    except config_lib.ConfigError as error:
+        fail(str(error))
+
+
+def run_phi_learning(config, workdir: str, checked) -> dict:
+    del checked
+    from sfagents import phi_learning
+
+    return phi_learning.run(config, workdir, progress=_PROGRESS.value)
+
+
+def validate_phi_features(config, workdir: str) -> None:
+    """configs/phi_features.py: the pipeline's first stage for several dimensions together."""
+    del workdir
+    dims = tuple(config.phi_learning.dims)
+    if not dims or len(set(dims)) != len(dims) or not all(_positive(d) for d in dims):
+        fail(f"config.phi_learning.dims={dims!r} is invalid: allowed distinct ints >= 1")
+
+
+def run_phi_features(config, workdir: str, checked) -> dict:
+    del checked
+    from sfagents import phi_learning
+
+    return phi_learning.run_features(config, workdir)
 
 
 def _positive(n) -> bool:
     return isinstance(n, int) and not isinstance(n, bool) and n >= 1
 
 
-def run_gpi_eval(config, workdir: str) -> int:
-    """Evaluates saved SF libraries (configs/gpi_eval.py); checks every library first."""
-    from sfagents import gpi_eval, library, metrics
+# -- gpi_eval: saved SF libraries evaluated ----------------------------------------------------
+
+
+def validate_gpi_eval(config, workdir: str) -> dict[str, str]:
+    """configs/gpi_eval.py: checks every library first; returns them by name."""
+    del workdir
+    from sfagents import gpi_eval, library
 
     libraries = {}
     for entry in config.gpi_eval.libraries:
@@ -243,19 +302,33 @@ def run_gpi_eval(config, workdir: str) -> int:
     episodes = config.gpi_eval.num_episodes
     if not isinstance(episodes, int) or episodes < 1:
         fail(f"config.gpi_eval.num_episodes={episodes!r} is invalid: allowed an int >= 1")
-    os.makedirs(workdir, exist_ok=True)
-    metrics.write_json(os.path.join(workdir, "config.json"), resolved(config))
-    results = gpi_eval.evaluate_sets(
-        libraries, episodes, config.seed, workdir, config.gpi_eval.figure
+    return libraries
+
+
+def run_gpi_eval(config, workdir: str, libraries: dict[str, str]) -> dict:
+    from sfagents import gpi_eval
+
+    return gpi_eval.evaluate_sets(
+        libraries, config.gpi_eval.num_episodes, config.seed, workdir, config.gpi_eval.figure
     )
-    for name, r in results["sets"].items():
-        w3 = r["w3"]
-        print(
-            f"{name}: w3 {w3['mean']:.3f} +- {w3['sem']:.3f} ({w3['n_seeds']} seeds); "
-            f"19 tasks " + " ".join(f"{m:.2f}" for m in r["task_means"])
-        )
-    print(f"results: {os.path.join(workdir, 'results.json')}")
-    return 0
+
+
+def report_gpi_eval(results: dict, workdir: str) -> str:
+    """A line per set (w3, then the 19 tasks' means) and where the results are."""
+    lines = [
+        f"{name}: w3 {r['w3']['mean']:.3f} +- {r['w3']['sem']:.3f} ({r['w3']['n_seeds']} "
+        "seeds); 19 tasks " + " ".join(f"{m:.2f}" for m in r["task_means"])
+        for name, r in results["sets"].items()
+    ]
+    return "\n".join([*lines, f"results: {os.path.join(workdir, 'results.json')}"])
+
+
+JOBS = {
+    "train": Job(validate_train, run_train, clear_train),
+    "gpi_eval": Job(validate_gpi_eval, run_gpi_eval, _remove, report_gpi_eval),
+    "phi_learning": Job(validate_phi_learning, run_phi_learning, _remove),
+    "phi_features": Job(validate_phi_features, run_phi_features, _remove),
+}
 
 
 if __name__ == "__main__":

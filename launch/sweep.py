@@ -21,7 +21,6 @@ command in every process to resume from the last checkpoint.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
@@ -29,7 +28,7 @@ import sys
 from absl import app, flags, logging
 
 from launch import main as launch_main  # its flags (--config, --workdir, ...) and set-up
-from launch.main import config_diff, fail, resolved
+from launch.main import fail, refuse_changed, resolved
 
 _SWEEP = flags.DEFINE_multi_string("sweep", [], "An axis: field=[v1,v2,...] or field=range(a,b).")
 _COORDINATOR = flags.DEFINE_string("coordinator_address", None, "host:port of process 0.")
@@ -43,8 +42,8 @@ _PEER_TIMEOUT = flags.DEFINE_float(
 def main(argv):
     del argv
     logging.set_verbosity(logging.WARNING)
+    from sfagents import agents, distributed, metrics, sweep, sweep_run
     from sfagents import config as config_lib
-    from sfagents import distributed, metrics, sweep, sweep_run, train
 
     workdir = launch_main._WORKDIR.value
     if not workdir:
@@ -57,18 +56,18 @@ def main(argv):
     try:
         cluster = distributed.resolve(_COORDINATOR.value, _NUM_PROCESSES.value, _PROCESS_ID.value)
         axes = sweep.parse_axes(_SWEEP.value)
-        members = sweep.members(config, axes, tuple(train.AGENTS))
+        members = sweep.members(config, axes)
     except (sweep.SweepError, config_lib.ConfigError, distributed.DistributedError) as error:
         fail(str(error))
     watchdog = distributed.initialize(cluster, _PEER_TIMEOUT.value) if cluster else None
     try:
         for group in sweep.groups(members):  # e.g. omega loads its SF library here
-            train.AGENTS[group.members[0].settings.agent](group.members[0].settings)
+            agents.build(group.members[0].settings)
     except ValueError as error:
         fail(str(error))
     if not launch_main._RESTART.value:
         for m in members:
-            refuse_changed(workdir, m)
+            refuse_changed(os.path.join(workdir, m.name), resolved(m.config), "the sweep")
     writer = cluster is None or cluster.process_id == 0
     if launch_main._RESTART.value and writer:
         clear(workdir, members)
@@ -94,18 +93,6 @@ def main(argv):
         distributed.barrier("done", _PEER_TIMEOUT.value)
         watchdog.stop()
     return code
-
-
-def refuse_changed(workdir: str, member) -> None:
-    path = os.path.join(workdir, member.name, "config.json")
-    if os.path.exists(path):
-        with open(path) as f:
-            diff = config_diff(json.load(f), resolved(member.config))
-        if diff:
-            fail(
-                f"{os.path.dirname(path)} holds a run with a different config: "
-                f"{', '.join(diff)}; pass --restart to discard the sweep and start over"
-            )
 
 
 def clear(workdir: str, members) -> None:

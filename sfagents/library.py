@@ -192,7 +192,7 @@ def evaluation(
     env_params: EnvParams | None = None,
 ) -> tuple[Callable, tuple]:
     """`evaluate`'s program and its arguments, uncalled: `run(*args)` is its returns (so
-    several can compile side by side first, `compilation.side_by_side`). The tasks and
+    several can compile side by side first, `runtime.side_by_side`). The tasks and
     the environment's params are arguments: another task runs the same program."""
     tasks = check_tasks(library, tasks)
     env = env or library.env

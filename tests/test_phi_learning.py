@@ -9,7 +9,7 @@ import pytest
 from compiles import Compiles
 
 from configs import phi_learning as phi_config
-from sfagents import config, feature_learning, library, parallel, phi_learning, train
+from sfagents import config, feature_learning, library, parallel, phi_learning
 
 
 def tiny(dim=3):

@@ -18,7 +18,6 @@ below is the only list of figures: adding one is a module and a line (docs/figur
 """
 
 from sfagents.reproduce import fig5a, fig5b, fig6a, fig6b, fig7
-from sfagents.reproduce.plan import REPO
 
 # The figures by name (`--figures`), in the report's order.
 FIGURES = {
@@ -29,4 +28,4 @@ FIGURES = {
     "7": fig7,
 }
 
-__all__ = ["FIGURES", "REPO"]
+__all__ = ["FIGURES"]
