@@ -11,8 +11,10 @@ import ml_collections
 
 def get_config() -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict()
-    c.job = "train"  # "train" (an agent) or "gpi_eval" (evaluate saved SF libraries)
-    c.agent = "dqn"  # one of sfagents.train.AGENTS
+    # One of launch.main's job kinds: "train" (an agent), "gpi_eval" (evaluate saved SF
+    # libraries), "phi_learning" (the learned-features pipeline), "phi_features".
+    c.job = "train"
+    c.agent = "dqn"  # one of sfagents.agents.REGISTRY
     c.seed = 0  # seed of member 0; member s uses seed + s
     c.num_seeds = 10  # independent runs, a vmapped axis sharded across devices
     c.num_devices = 0  # local devices to shard seeds over; 0 = all that divide num_seeds
@@ -55,6 +57,18 @@ def get_config() -> ml_collections.ConfigDict:
     c.phi_learning.sf_episodes = 20_000  # SF training episodes over phi_tilde (policies eye(c))
     c.phi_learning.regress_episodes = 100  # Fig. 5B: training episodes of the w regression
     c.phi_learning.regress_eval_episodes = 100  # Fig. 5B: evaluation episodes after each
+    # The stages' own settings (protocol section 2, "Feature learning"):
+    c.phi_learning.learning_rate = 3e-3  # stage 1: Adam step of the feature regression
+    c.phi_learning.batch_size = 128  # stage 1: transitions per regression step
+    c.phi_learning.steps_per_iteration = 10  # stage 1: regression steps per iteration
+    c.phi_learning.data_episodes = 10  # stage 1: random-policy episodes per filling iteration
+    c.phi_learning.data_episode_length = 100  # stage 1: their length
+    c.phi_learning.min_size = 1000  # stage 1: transitions kept before the first step
+    c.phi_learning.sf_episode_length = 40  # stage 2: SF training episodes' length
+    c.phi_learning.sf_eval_points = 20  # stage 2: evaluation points (if they divide)
+    c.phi_learning.regress_learning_rate = 3e-2  # stage 3: Adam step of the online w
+    c.phi_learning.regress_num_envs = 1  # stage 3: E x T transitions per update ...
+    c.phi_learning.regress_unroll_length = 10  # ... 1 x 10, one episode's run
 
     c.gpi_eval = ml_collections.ConfigDict()
     c.gpi_eval.libraries = ("Pi12=runs/sf_12/library",)  # job "gpi_eval": name=path pairs
@@ -89,15 +103,15 @@ def get_config() -> ml_collections.ConfigDict:
     # Greedy episodes per seed scored once at the end; 0: none (results.json's final_eval is
     # null), for runs whose final score nothing reads (a library's training run).
     c.train.final_eval_episodes = 1000
-    # True: the final evaluation compiles without LLVM's optimisations, about 1 s sooner and
-    # 3x slower to run (the same returns); for short runs, whose time is mostly compilation.
+    # True: where the runtime is on (the launchers), the final evaluation compiles without
+    # LLVM's optimisations: sooner, and slower to run (the same returns); for short runs,
+    # whose time is mostly compilation (BENCHMARKS.md).
     c.train.final_eval_unoptimised = False
     # Each device trains its seeds in this many groups, one group after the other: less
-    # state in the cache at once, which can speed up large networks (phi_4's SF chunk by
-    # about 13% on a 2-core AMD EPYC with a 32 MB L3, for 5 s more compilation; 9% slower
-    # on a 2-core Intel Xeon with 2 MB of L2 a core); it changes the numbers in the last
-    # bits (XLA rounds a batch of 3 seeds otherwise than one of 5). 1: all of a device's
-    # seeds together.
+    # state in the cache at once, which can speed up large networks on a processor with a
+    # large cache and slow them on another (BENCHMARKS.md); it changes the numbers in the
+    # last bits (XLA rounds a batch of 3 seeds otherwise than one of 5). 1: all of a
+    # device's seeds together.
     c.train.seed_groups = 1
 
     c.checkpoint = ml_collections.ConfigDict()

@@ -42,18 +42,22 @@ def stage_configs(c, workdir: str):
     sf.job, sf.agent = "train", "sf"
     sf.sf.policies = tuple(tuple(float(i == j) for j in range(dim)) for i in range(dim))
     sf.sf.features = model
-    sf.env.episode_length = 40
-    sf.train.num_episodes = c.phi_learning.sf_episodes
-    episodes = c.phi_learning.sf_episodes
-    sf.train.eval_every_episodes = episodes // 20 if episodes % 20 == 0 else episodes
+    p = c.phi_learning
+    sf.env.episode_length = p.sf_episode_length
+    sf.train.num_episodes = p.sf_episodes
+    points = p.sf_eval_points
+    sf.train.eval_every_episodes = (
+        p.sf_episodes // points if p.sf_episodes % points == 0 else (p.sf_episodes)
+    )
     regress = copy.deepcopy(c)
     regress.unlock()
     regress.job, regress.agent = "train", "regress_w"
     regress.regress_w.library = os.path.join(workdir, "sf", "library")
     regress.regress_w.features = model
     regress.regress_w.estimator = "online"
-    regress.learner.learning_rate = 3e-2
-    regress.actor.num_envs, regress.learner.unroll_length = 1, 10
+    regress.learner.learning_rate = p.regress_learning_rate
+    regress.actor.num_envs = p.regress_num_envs
+    regress.learner.unroll_length = p.regress_unroll_length
     regress.train.num_episodes = c.phi_learning.regress_episodes
     regress.train.eval_every_episodes = 1
     regress.train.eval_episodes = c.phi_learning.regress_eval_episodes
@@ -84,13 +88,26 @@ def train_features(c, workdir: str) -> dict:
 def model_settings(c, dim: int) -> dict:
     """What a feature model of dimension `dim` trained under config `c` records of its
     training (metadata.json), as JSON values."""
+    p = c.phi_learning
     return {
         "dim": dim,
         "hidden": list(c.network.hidden),
         "seeds": list(range(c.seed, c.seed + c.num_seeds)),
-        "iterations": c.phi_learning.iterations,
-        "fill_iterations": c.phi_learning.fill_iterations,
+        "iterations": p.iterations,
+        "fill_iterations": p.fill_iterations,
+        **{name: p[name] for name in REGRESSION_FIELDS},
     }
+
+
+# Config fields of the feature regression (`phi_learning.*`) -> `feature_learning.Settings`.
+REGRESSION_FIELDS = {
+    "learning_rate": "learning_rate",
+    "batch_size": "batch_size",
+    "steps_per_iteration": "steps_per_iteration",
+    "data_episodes": "episodes_per_iteration",
+    "data_episode_length": "episode_length",
+    "min_size": "min_size",
+}
 
 
 def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
@@ -105,6 +122,7 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
             hidden=tuple(c.network.hidden),
             iterations=c.phi_learning.iterations,
             fill_iterations=c.phi_learning.fill_iterations,
+            **{field: c.phi_learning[name] for name, field in REGRESSION_FIELDS.items()},
         )
         # Seeds sharded over the devices like a training run's (the regression is compute-bound).
         mesh = parallel.seed_mesh(c.num_seeds, c.num_devices)
