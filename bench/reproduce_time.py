@@ -1,7 +1,12 @@
-"""Wall time of the one-command reproduction, with a per-run breakdown (issue 7's targets).
+"""Wall time of the one-command reproduction, with a per-run breakdown.
 
   python -m bench.reproduce_time --scale=quick --repeats=3
   python -m bench.reproduce_time --scale=quick --repeats=3 --schedules=2x1,1x2 --cache=cold
+  python -m bench.reproduce_time --scale=quick --schedules=auto --trees=.,/path/to/baseline
+
+`--trees` times the same command in other checkouts too (each its own `launch.reproduce`
+on its own code, PYTHONPATH and working directory), alternating with this one: the
+baseline of a change, measured side by side. `auto` is the reproduction's own schedule.
 
 Each repeat runs `python -m launch.reproduce --scale=S` into a fresh directory,
 once per schedule ("JxD": J runs at a time, D CPU devices each; the default
@@ -28,14 +33,19 @@ _SCALE = flags.DEFINE_string("scale", "quick", "Reproduction scale.")
 _REPEATS = flags.DEFINE_integer("repeats", 3, "Timed repeats per schedule.")
 _SCHEDULES = flags.DEFINE_list("schedules", ["2x1", "1x2"], "JxD: J runs at a time, D devices.")
 _CACHE = flags.DEFINE_enum("cache", "cold", ["cold", "warm"], "JAX compilation cache.")
+_TREES = flags.DEFINE_list("trees", ["."], "Checkouts to time, alternating (. is this one).")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def once(scale: str, schedule: str, cache: str) -> tuple[float, dict]:
-    jobs, devices = schedule.split("x")
+def once(scale: str, schedule: str, cache: str, tree: str = ".") -> tuple[float, dict]:
+    tree = os.path.abspath(os.path.join(ROOT, tree))
+    layout = []
+    if schedule != "auto":
+        jobs, devices = schedule.split("x")
+        layout = [f"--jobs={jobs}", f"--devices={devices}"]
     with tempfile.TemporaryDirectory(prefix="reproduce-") as tmp:
-        env = dict(os.environ, PYTHONPATH=ROOT, JAX_COMPILATION_CACHE_DIR=cache)
+        env = dict(os.environ, PYTHONPATH=tree, JAX_COMPILATION_CACHE_DIR=cache)
         start = time.perf_counter()
         subprocess.run(
             [
@@ -44,10 +54,9 @@ def once(scale: str, schedule: str, cache: str) -> tuple[float, dict]:
                 "launch.reproduce",
                 f"--scale={scale}",
                 f"--workdir={tmp}/repro",
-                f"--jobs={jobs}",
-                f"--devices={devices}",
+                *layout,
             ],
-            cwd=ROOT,
+            cwd=tree,
             env=env,
             check=True,
             capture_output=True,
@@ -59,30 +68,34 @@ def once(scale: str, schedule: str, cache: str) -> tuple[float, dict]:
 
 def main(argv):
     del argv
-    totals = {s: [] for s in _SCHEDULES.value}
-    per_run = {s: {} for s in _SCHEDULES.value}
+    variants = [(tree, s) for tree in _TREES.value for s in _SCHEDULES.value]
+    label = {v: (f"{v[0]}:{v[1]}" if len(_TREES.value) > 1 else v[1]) for v in variants}
+    totals = {v: [] for v in variants}
+    per_run = {v: {} for v in variants}
     with tempfile.TemporaryDirectory(prefix="jax-cache-") as shared:
         if _CACHE.value == "warm":
-            once(_SCALE.value, _SCHEDULES.value[0], shared)  # fills the cache, untimed
+            for tree, schedule in variants:  # fills the cache, untimed
+                once(_SCALE.value, schedule, shared, tree)
         for i in range(_REPEATS.value):
-            for schedule in _SCHEDULES.value:
+            for v in variants:
                 with tempfile.TemporaryDirectory(prefix="jax-cache-") as fresh:
                     cache = shared if _CACHE.value == "warm" else fresh
-                    wall, runs = once(_SCALE.value, schedule, cache)
-                totals[schedule].append(wall)
+                    wall, runs = once(_SCALE.value, v[1], cache, v[0])
+                totals[v].append(wall)
                 for name, t in runs.items():
-                    per_run[schedule].setdefault(name, []).append(t)
-                print(f"repeat {i + 1} {schedule}: {wall:.1f} s", flush=True)
+                    per_run[v].setdefault(name, []).append(t)
+                print(f"repeat {i + 1} {label[v]}: {wall:.1f} s", flush=True)
     print(f"\nscale {_SCALE.value}, {_CACHE.value} compilation cache, {_REPEATS.value} repeats")
-    print("| schedule | median total (s) | min | max |")
+    print("| variant | median total (s) | min | max |")
     print("|---|---|---|---|")
-    for s, walls in totals.items():
-        print(f"| {s} | {statistics.median(walls):.1f} | {min(walls):.1f} | {max(walls):.1f} |")
-    names = list(per_run[_SCHEDULES.value[0]])
-    print("\n| run | " + " | ".join(f"{s} median (s)" for s in _SCHEDULES.value) + " |")
-    print("|---|" + "---|" * len(_SCHEDULES.value))
+    for v, walls in totals.items():
+        median, low, high = statistics.median(walls), min(walls), max(walls)
+        print(f"| {label[v]} | {median:.1f} | {low:.1f} | {high:.1f} |")
+    names = list(per_run[variants[0]])
+    print("\n| run | " + " | ".join(f"{label[v]} median (s)" for v in variants) + " |")
+    print("|---|" + "---|" * len(variants))
     for name in names:
-        cells = [f"{statistics.median(per_run[s].get(name, [0])):.1f}" for s in _SCHEDULES.value]
+        cells = [f"{statistics.median(per_run[v].get(name, [0])):.1f}" for v in variants]
         print(f"| {name} | " + " | ".join(cells) + " |")
 
 
