@@ -89,6 +89,9 @@ def test_preferences_order_and_eight_q_outputs(library_params):
     lexicographic = [list(w) for w in itertools.product((-1, 0, 1), repeat=2) if w != (0, 0)]
     assert lexicographic == expected
     assert omega.PREFERENCES.shape == (8, 2)
+    three = omega.preferences(3)
+    assert three.shape == (26, 3) and not np.any(np.all(three == 0, axis=1))
+    assert len({tuple(w) for w in three}) == 26 and set(np.unique(three)) == {-1.0, 0.0, 1.0}
 
     agent = make_agent(library_params)
     params = agent.init_params(jax.random.key(0), 0)

@@ -1,8 +1,8 @@
 """Preferences as actions (paper Fig. 7; protocol sections 2 and 4.4): a Q-learner omega whose
 actions are preference vectors w, executed by GPI over a loaded SF library.
 
-omega has the baseline's network and hyperparameters with 8 outputs, one per
-w in W = {-1, 0, 1}^2 without [0, 0], in the order of `PREFERENCES`. The
+omega has the baseline's network and hyperparameters with one output per w in
+W = {-1, 0, 1}^D without 0 (8 for Scavenger's D = 2), in the order of `preferences(D)`. The
 chosen w drives GPI, a = argmax_a max_p psi_p(s, a) . w (paper Exp. 8), for
 `hold_steps` primitive steps (1, the reference), or, with `until_pickup`,
 until an object is collected (at most `hold_steps` steps).
@@ -16,6 +16,7 @@ parameters sit in the params under "frozen", so the optimiser leaves them.
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable
 from typing import NamedTuple
@@ -94,9 +95,13 @@ def export(s, params: PyTree, workdir: str) -> None:
     metrics.write_json(os.path.join(workdir, "fixed_w.json"), out)
 
 
-PREFERENCES = np.array(
-    [[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]], np.float32
-)
+def preferences(num_features: int) -> np.ndarray:
+    """W = {-1, 0, 1}^D without the zero vector, in lexicographic order: float32 [3^D - 1, D]."""
+    grid = itertools.product((-1.0, 0.0, 1.0), repeat=num_features)
+    return np.array([w for w in grid if any(w)], np.float32)
+
+
+PREFERENCES = preferences(2)  # Scavenger's eight
 
 
 class OptionState(NamedTuple):
@@ -130,7 +135,7 @@ def make(
 
     Seed s of the run executes with the library's seed s mod S_lib.
     """
-    W = jnp.asarray(PREFERENCES)
+    W = jnp.asarray(preferences(np.shape(library_policies)[1]))
     policies = np.asarray(library_policies, np.float32)
     sf_net = networks.SFNetwork(
         inputs,
@@ -140,7 +145,7 @@ def make(
         tuple(library_hidden),
         library_torso,
     )
-    q_net = networks.MLP(inputs, tuple(hidden), len(PREFERENCES), torso)
+    q_net = networks.MLP(inputs, tuple(hidden), W.shape[0], torso)
     library_params = jax.tree.map(jnp.asarray, library_params)
     library_seeds = jax.tree.leaves(library_params)[0].shape[0]
 
