@@ -139,18 +139,17 @@ def evaluate(
     """
     key_reset, key_run = jax.random.split(key)
     state = wrappers.reset(key_reset, env, env_params, (num_episodes,))
-    never = jnp.zeros((), bool)  # one episode: no reset
 
     def one_step(carry, key):
         state, policy_state, alive = carry
         action, policy_state = policy(state.obs, policy_state)
-        vec, out = wrappers.step(key, state, action, env, env_params, never)
+        vec, out = wrappers.step(key, state, action, env, env_params, auto_reset=False)
         if observe is not None:
             policy_state = observe(policy_state, out.phi)
         reward = out.reward if w is None else out.phi @ w
         if env.fixed_horizon:  # every episode runs the whole scan
             return (vec, policy_state, alive), reward
-        # After its episode ended a member plays on in a fresh one, uncounted.
+        # After its episode ended a member steps on from its last state, uncounted.
         return (vec, policy_state, alive & ~out.done), jnp.where(alive, reward, 0.0)
 
     keys = jax.random.split(key_run, env.episode_length)

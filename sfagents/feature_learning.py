@@ -130,12 +130,11 @@ def collect(key: jax.Array, env: Scavenger, num_episodes: int) -> tuple:
     key_reset, key_run = jax.random.split(key)
     params = env.default_params()  # the features do not depend on the task
     state = wrappers.reset(key_reset, env, params, (num_episodes,))
-    never = jnp.zeros((), bool)
 
     def one_step(state, key):
         key_action, key_env = jax.random.split(key)
         action = jax.random.randint(key_action, (num_episodes,), 0, env.num_actions)
-        next_state, out = wrappers.step(key_env, state, action, env, params, never)
+        next_state, out = wrappers.step(key_env, state, action, env, params, auto_reset=False)
         return next_state, (state.env, action, out.phi)
 
     # The images are drawn after the loop, all at once, from the states the loop keeps (the

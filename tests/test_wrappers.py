@@ -522,6 +522,20 @@ def test_terminating_env_resets_exactly_the_members_that_ended(batch_shape):
     np.testing.assert_array_equal(new.env.t, [0, 3, 0, 0, 7, 2])
     np.testing.assert_array_equal(new.obs, one_hot([0, 2, 0, 0, 0, 2]))
     np.testing.assert_array_equal(new.episode_return, [0.0, 1.5, 0.0, 0.0, 0.0, 1.0])
+    # Without auto-reset (one-episode loops) the same step leaves every member where it
+    # ended: the same outputs, and the next state is the step's own.
+    kept, same = jax.device_get(
+        jax.jit(lambda k, v, a: wrappers.step(k, v, a, CORRIDOR, params, auto_reset=False))(
+            jax.random.key(0), state, action
+        )
+    )
+    kept, same = flat(kept, len(batch_shape)), flat(same, len(batch_shape))
+    for a, b in zip(jax.tree.leaves(same), jax.tree.leaves(out), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(kept.env.pos, [4, 2, 1, 4, 0, 2])
+    np.testing.assert_array_equal(kept.env.t, [3, 3, 8, 8, 7, 2])
+    np.testing.assert_array_equal(kept.obs, out.obs_tp1)
+    np.testing.assert_array_equal(kept.episode_return, out.episode_return)
 
 
 def test_terminating_env_hand_computed_rollout():

@@ -81,8 +81,9 @@ def step(
     env: Environment,
     params: EnvParams,
     episode_end: jax.Array | None = None,
+    auto_reset: bool = True,
 ) -> tuple[VecState, StepOutput]:
-    """Steps every environment, then resets those whose episodes ended.
+    """Steps every environment, then (with `auto_reset`) resets those whose episodes ended.
 
     Args:
       key: one PRNG key for the whole batch.
@@ -93,6 +94,8 @@ def step(
         ends the episodes. Computed from the first environment's clock when omitted. Pass
         it from an unbatched counter when this function runs under `vmap` (e.g. over
         seeds), so the reset stays a real branch instead of a select.
+      auto_reset: False for loops of one episode (evaluation, data collection): nothing
+        is reset, and no reset is computed.
 
     Returns:
       The next `VecState` and the `StepOutput` of this step.
@@ -118,6 +121,8 @@ def step(
         done=done,
         episode_return=episode_return,
     )
+    if not auto_reset:
+        return VecState(env=env_state, obs=obs_tp1, episode_return=episode_return), out
     if env.fixed_horizon:
         if episode_end is None:
             episode_end = done.reshape(-1)[0]
