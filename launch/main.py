@@ -31,21 +31,6 @@ from ml_collections import config_flags
 
 from sfagents import runtime
 
-
-def _cpu_devices(argv: list[str]) -> int:
-    """--cpu_devices=N, else one device per core. Read before absl parses the flags: JAX
-    fixes its device count when it starts, and the runtime must be on before then."""
-    count = os.cpu_count() or 1
-    for arg in argv:
-        if arg.startswith("--cpu_devices="):
-            value = arg.split("=", 1)[1]
-            if value.isdigit() and int(value) >= 1:  # else absl reports it, in one line
-                count = int(value)
-    return count
-
-
-runtime.enable(cpu_devices=_cpu_devices(sys.argv))
-
 _CONFIG = config_flags.DEFINE_config_file("config", None, "Experiment config file[:arg].")
 _WORKDIR = flags.DEFINE_string("workdir", None, "Run directory (created; resumed if it exists).")
 _RESTART = flags.DEFINE_bool("restart", False, "Discard DIR's previous run and start over.")
@@ -74,6 +59,9 @@ def parse_flags(argv: list[str]) -> list[str]:
         fail(_unknown_field(argv, error))
     except Exception as error:  # noqa: BLE001 - flags, config files and overrides all land here
         fail(_one_line(error))
+    # Here, not at import: a command line that fails above exits without loading JAX. Before
+    # any job code: JAX fixes its device count when it starts its backend.
+    runtime.enable(cpu_devices=flags.FLAGS.cpu_devices or os.cpu_count() or 1)
     return rest
 
 

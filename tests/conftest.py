@@ -1,14 +1,20 @@
-"""Test set-up: two CPU devices, so that sharding is exercised in every test run, and the
-launchers' runtime.
+"""Test set-up: two CPU devices, so that sharding is exercised in every test run, programs
+compiled without LLVM's optimisations, and the launchers' runtime.
 
-XLA reads the flag when JAX initialises its backend, so it is set here, before
-any test module imports jax; XLA_FLAGS also reaches the launchers' subprocesses.
+XLA reads its flags when JAX initialises its backend, so they are set here, before any
+test module imports jax. In-process tests are mostly compilation, which LLVM at -O0
+shortens; the programs (XLA's HLO and its passes) are the same, and every equality the
+tests assert holds in both builds. The launchers' subprocesses (tests/launcher.py) run at
+XLA's default level, as a user runs them, and so does the test of the -O0 build itself
+(tests/test_train.py).
 """
 
 import os
 
-os.environ["XLA_FLAGS"] = (
-    os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+from launcher import UNOPTIMISED
+
+os.environ["XLA_FLAGS"] = " ".join(
+    [os.environ.get("XLA_FLAGS", ""), "--xla_force_host_platform_device_count=2", UNOPTIMISED]
 ).strip()
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
@@ -24,3 +30,26 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 from sfagents import runtime  # noqa: E402
 
 runtime.enable()
+
+
+# Files longest first (each one's share of the suite, BENCHMARKS.md), so that the two
+# workers of `make test` end together: --dist loadfile --no-loadscope-reorder hands out
+# whole files in this order, each to the worker that runs out of work first.
+_LONGEST_FIRST = [
+    "test_launch.py",
+    "test_reproduce.py",
+    "test_train.py",
+    "test_distributed.py",
+    "test_omega.py",
+    "test_phi_learning.py",
+    "test_feature_learning.py",
+    "test_sweep.py",
+    "test_sf_end_to_end.py",
+    "test_custom_env.py",
+    "test_runtime.py",
+]
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable within a file

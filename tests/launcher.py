@@ -7,17 +7,20 @@ import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# conftest.py's flag for in-process tests; the launchers run without it.
+UNOPTIMISED = "--xla_backend_optimization_level=0"
 
 
 def environment(cpu_devices: int | None = None) -> dict:
-    """This process's environment with the repository on the path; `cpu_devices` replaces
-    the CPU device count that conftest.py puts in XLA_FLAGS."""
+    """This process's environment with the repository on the path and XLA's default
+    optimisation (conftest.py's -O0 removed); `cpu_devices` replaces the CPU device count
+    that conftest.py puts in XLA_FLAGS."""
     env = dict(os.environ, PYTHONPATH=ROOT)
+    flags = [f for f in env.get("XLA_FLAGS", "").split() if f != UNOPTIMISED]
     if cpu_devices is not None:
-        flags = [f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f]
-        env["XLA_FLAGS"] = " ".join(
-            [*flags, f"--xla_force_host_platform_device_count={cpu_devices}"]
-        )
+        flags = [f for f in flags if "device_count" not in f]
+        flags.append(f"--xla_force_host_platform_device_count={cpu_devices}")
+    env["XLA_FLAGS"] = " ".join(flags)
     return env
 
 

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from flax import struct
+from launcher import environment
 
 from sfagents.envs import gymnax_adapter, wrappers
 
@@ -42,7 +43,8 @@ def test_the_custom_environment_walkthrough_runs_as_written(tmp_path):
     assert len(commands) == 3
     for name, code in files.items():
         (tmp_path / name).write_text(code)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), ROOT])}
+    env = environment()
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), ROOT])
     outputs = []
     for command in commands:
         argv = shlex.split(command)

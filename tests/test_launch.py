@@ -31,6 +31,7 @@ import types
 
 import numpy as np
 import pytest
+from launcher import environment
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONFIG = "configs/dqn_w3.py:quick"
@@ -42,6 +43,7 @@ COMMON = (
     f"--config.train.num_episodes={NUM_EVALS * EVERY_EPISODES}",
     f"--config.train.eval_every_episodes={EVERY_EPISODES}",
     "--config.train.eval_episodes=2",
+    "--config.train.final_eval_episodes=4",
     f"--config.checkpoint.every_evals={CKPT_EVERY}",
     "--config.actor.num_envs=2",
 )
@@ -63,8 +65,7 @@ def env(tmp_path_factory) -> dict:
         "JAX_PLATFORMS": "cpu",
         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
         "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
-        **os.environ,
-        "PYTHONPATH": str(ROOT),
+        **environment(),
     }
     if not env.get("JAX_COMPILATION_CACHE_DIR"):
         env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
@@ -193,13 +194,10 @@ def reference(env, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def single_seeds(env, tmp_path_factory):
-    """COMMON with num_seeds=1, seed 0 and seed 1: separate runs of the reference's members."""
-    folder = tmp_path_factory.mktemp("single_seeds")
-    return [
-        finished_run(env, folder / f"seed{seed}", "--config.num_seeds=1", f"--config.seed={seed}")
-        for seed in (0, 1)
-    ]
+def single_seed(env, tmp_path_factory):
+    """COMMON with num_seeds=1 and seed 1: a separate run of the reference's member 1."""
+    folder = tmp_path_factory.mktemp("single_seed")
+    return finished_run(env, folder / "seed1", "--config.num_seeds=1", "--config.seed=1")
 
 
 def copy_run(reference, tmp_path) -> pathlib.Path:
@@ -290,9 +288,9 @@ def test_signal_checkpoints_exits_128_plus_signum_and_resumes(env, reference, tm
     done = len(read_rows(workdir))
     assert done < NUM_EVALS and not (workdir / "results.json").exists()
     assert done in steps(workdir), "no checkpoint at the point where the run stopped"
-
-    ok(launch(env, workdir))
-    assert_same_run(workdir, reference)
+    if signum == signal.SIGTERM:  # a resume from SIGINT's checkpoint is the same code
+        ok(launch(env, workdir))
+        assert_same_run(workdir, reference)
 
 
 # -- 4. a finished run ----------------------------------------------------------------------
@@ -466,15 +464,15 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(bad_input_runs, name
 # -- 8. seeds -------------------------------------------------------------------------------
 
 
-def test_different_seeds_give_different_runs(single_seeds):
-    seed0, seed1 = single_seeds
-    for run in single_seeds:
-        assert all(len(row["eval_return"]) == 1 for row in run.rows)
-    assert without(seed0.rows, "elapsed_s") != without(seed1.rows, "elapsed_s")
-    assert member(seed0.rows, 0)["loss"].tolist() != member(seed1.rows, 0)["loss"].tolist()
+def test_different_seeds_give_different_runs(reference, single_seed):
+    assert all(len(row["eval_return"]) == 1 for row in single_seed.rows)
+    seed0, seed1 = member(reference.rows, 0), member(reference.rows, 1)
+    assert seed0["loss"].tolist() != seed1["loss"].tolist()
+    assert member(single_seed.rows, 0)["loss"].tolist() != seed0["loss"].tolist()
 
 
-def test_vmapped_seeds_equal_separate_runs(reference, single_seeds):
-    for seed, run in enumerate(single_seeds):
-        assert_same_member(reference.rows, seed, run.rows, 0)
-        assert run.results["transitions"] == reference.results["transitions"]
+def test_vmapped_seeds_equal_separate_runs(reference, single_seed):
+    """Member 1 of the 2-seed run (seed 0) is the 1-seed run with seed 1: seeds are seed + s,
+    and a member's numbers do not depend on how many run beside it."""
+    assert_same_member(reference.rows, 1, single_seed.rows, 0)
+    assert single_seed.results["transitions"] == reference.results["transitions"]

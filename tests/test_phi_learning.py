@@ -59,13 +59,18 @@ def test_pipeline_runs_and_resumes(tmp_path):
 
 def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
     """Stage 1 shards its seeds over the devices like a training run; the features and
-    their held-out error are the same as on one device (float32 rounding aside)."""
+    their held-out error are the same as on one device (float32 rounding aside). The
+    regression and its held-out error compile side by side and are then called without
+    compiling again (arguments of the shapes and shardings they compiled for)."""
     out = {}
     for devices in (1, 2):
         c = tiny(2)
         c.num_devices = devices
         c.phi_learning.iterations, c.phi_learning.fill_iterations = 30, 25  # trains from ~20
-        info = phi_learning.train_features(c, str(tmp_path / str(devices)))
+        with Compiles() as compiles:
+            info = phi_learning.train_features(c, str(tmp_path / str(devices)))
+        assert compiles.names.count("jit(<lambda>)") == 1, compiles.names  # the regression
+        assert compiles.names.count("jit(heldout_error)") == 1, compiles.names
         model = feature_learning.load_model(str(tmp_path / str(devices) / "phi_model"))
         out[devices] = (info, model.params)
     (info_1, params_1), (info_2, params_2) = out[1], out[2]
@@ -85,17 +90,6 @@ def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
     assert np.isfinite(info_1["final_train_loss"]["mean"])  # it trained
     for key in ("final_train_loss", "heldout_w3_mse"):
         np.testing.assert_allclose(info_1[key]["mean"], info_2[key]["mean"], rtol=1e-4)
-
-
-def test_feature_stage_compiles_its_two_programs_once(tmp_path):
-    """The regression and its held-out error compile side by side and are then called
-    without compiling again (arguments of the shapes and shardings they compiled for)."""
-    c = tiny(2)
-    c.num_devices = 2
-    with Compiles() as compiles:
-        phi_learning.train_features(c, str(tmp_path))
-    assert compiles.names.count("jit(<lambda>)") == 1, compiles.names  # the regression
-    assert compiles.names.count("jit(heldout_error)") == 1, compiles.names
 
 
 def test_a_job_given_a_trained_model_uses_it(tmp_path):

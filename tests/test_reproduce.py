@@ -11,19 +11,19 @@ import sys
 import types
 
 import pytest
+from launcher import ROOT, environment
 
 from sfagents import metrics
 from sfagents.reproduce import FIGURES, common, scheduler
 from sfagents.reproduce.plan import SCALES, Job, ReproduceError, plan
 from sfagents.reproduce.report import collect, draw, report
-from tests.launcher import ROOT
 
 
 def _reproduce(*args, timeout=600):
     return subprocess.run(
         [sys.executable, "-m", "launch.reproduce", *args],
         cwd=ROOT,
-        env=dict(os.environ, PYTHONPATH=ROOT),
+        env=environment(),
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -124,7 +124,7 @@ def test_only_runs_whose_final_score_the_report_reads_evaluate_at_the_end(scale)
         if not j.name.startswith(("gpi", "phi_features"))  # no training runs
     }
     skipped = {name for name, o in final.items() if o.endswith("=0")}
-    assert skipped == {"sf_34", "sf_5", "phi_2", "phi_3", "phi_4"}
+    assert skipped == {"sf_34", "sf_5", *(f"phi_{c}" for c in SCALES[scale].phi_dims)}
     episodes = SCALES[scale].final_eval_episodes
     assert {final[n] for n in final.keys() - skipped} == {f"train.final_eval_episodes={episodes}"}
 
@@ -135,7 +135,10 @@ def test_feature_jobs_describe_the_model_they_are_given(scale):
     whose model it takes (the job checks the model against them)."""
     jobs = {j.name: j for j in plan(scale)}
     features = set(jobs["phi_features"].overrides)
-    for c in (2, 3, 4):
+    assert jobs["phi_features"].config.endswith(
+        ":dims=" + "".join(map(str, SCALES[scale].phi_dims))
+    )
+    for c in SCALES[scale].phi_dims:
         assert features <= set(jobs[f"phi_{c}"].overrides), (scale, c)
 
 
@@ -300,7 +303,7 @@ def test_tiny_reproduction_end_to_end_then_reuses_every_run(tmp_path):
         results = json.load(f)
     want = {
         "fig5a": ["dqn_final", "gpi_true_w", "regressed_w_final", "dqn_transitions_to_reach_gpi"],
-        "fig5b": ["true_phi", "learned_phi_2", "learned_phi_3", "learned_phi_4"],
+        "fig5b": ["true_phi", "learned_phi_2"],  # tiny learns dimension 2 only
         "fig6a": ["Pi12", "Pi34", "Pi5"],
         "fig6b": ["Pi4", "Pi42", "Pi425", "Pi4251", "Pi42513"],
         "fig7": ["omega", "dqn", "fixed_w"],

@@ -2,6 +2,7 @@
 runs, resumed = uninterrupted, scan = Python loop; and guards (one trace, seeds differ)."""
 
 import dataclasses
+import functools
 import json
 
 import jax
@@ -16,6 +17,8 @@ from sfagents.agents import dqn
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import Scavenger
 from sfagents.runtime import programs
+
+DEFAULT_LEVEL = {"xla_backend_optimization_level": 3}  # XLA's default for the CPU backend
 
 
 def settings(**overrides):
@@ -169,7 +172,9 @@ def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
     trainer = train.Trainer(s)
     state, _ = run_chunks(trainer, trainer.init(), 2)
     unoptimised = trainer.final_evaluation(state)
-    optimised = train.Trainer(dataclasses.replace(s, final_eval_unoptimised=False))
+    with monkeypatch.context() as m:  # XLA's default level (conftest.py compiles at -O0)
+        m.setattr(jax, "jit", functools.partial(jax.jit, compiler_options=DEFAULT_LEVEL))
+        optimised = train.Trainer(dataclasses.replace(s, final_eval_unoptimised=False))
     assert len(built) == 1  # the first trainer's final evaluation only
     optimised = optimised.final_evaluation(state)
     np.testing.assert_array_equal(unoptimised, optimised)

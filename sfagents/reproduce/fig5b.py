@@ -3,7 +3,8 @@
 Runs (DIR/runs/<name>):
   regress_w             the true phi: the first 30 episodes of Fig. 5A's run (over sf_12).
   phi_features          learns phi_tilde of dimension 2, 3 and 4 by multitask regression,
-                        the three on one stream of data, each as its phi_c would alone.
+                        the three on one stream of data, each as its phi_c would alone
+                        (`tiny`: dimension 2 only, the same jobs in less time).
   phi_2, phi_3, phi_4   each takes its model from phi_features, learns the SFs over it
                         and regresses w on w3's reward for the 30 episodes the figure
                         shows (`fig5b_episodes`). Their final scores are not read, so
@@ -12,6 +13,7 @@ Runs (DIR/runs/<name>):
 
 from __future__ import annotations
 
+import json
 import os
 
 from sfagents import figures
@@ -19,7 +21,6 @@ from sfagents.reproduce.common import curve_points, final_score, fmt, read_resul
 from sfagents.reproduce.fig5a import regress_w
 from sfagents.reproduce.plan import Budget, Job, final_eval, sf_12
 
-DIMS = (2, 3, 4)  # the dimensions of the learned features
 EPISODES = (1, 2, 10, 30)  # the report's columns
 
 
@@ -39,21 +40,28 @@ def jobs(b: Budget, runs: str) -> list[Job]:
     if b.phi_sf_episodes is not None:
         phi.append(f"phi_learning.sf_episodes={b.phi_sf_episodes}")
     model = lambda c: f"phi_learning.model={os.path.join(runs, 'phi_features', f'phi_{c}')}"
+    dims = "".join(map(str, b.phi_dims))
     return [
         sf_12(b),
         regress_w(b, runs),
-        Job("phi_features", "phi_features.py", tuple(features)),
+        Job("phi_features", f"phi_features.py:dims={dims}", tuple(features)),
         *[
             Job(f"phi_{c}", f"phi_learning.py:dim={c}", (*phi, model(c)), ("phi_features",))
-            for c in DIMS
+            for c in b.phi_dims
         ],
     ]
+
+
+def learned_dims(runs: str) -> tuple[int, ...]:
+    """The dimensions the plan's phi_features run learned (its config's)."""
+    with open(os.path.join(runs, "phi_features", "config.json")) as f:
+        return tuple(json.load(f)["phi_learning"]["dims"])
 
 
 def _curves(runs: str, label) -> dict[str, str]:
     """The runs of the figure's curves, by `label(c)` (None: the true phi)."""
     out = {label(None): os.path.join(runs, "regress_w")}
-    out |= {label(c): os.path.join(runs, f"phi_{c}", "regress_w") for c in DIMS}
+    out |= {label(c): os.path.join(runs, f"phi_{c}", "regress_w") for c in learned_dims(runs)}
     return out
 
 
@@ -64,7 +72,7 @@ def collect(runs: str) -> dict:
         f"learned_phi_{c}": read_results(os.path.join(runs, f"phi_{c}"))["phi_model"][
             "heldout_w3_mse"
         ]
-        for c in DIMS
+        for c in learned_dims(runs)
     }
     return out
 
@@ -84,21 +92,23 @@ def draw(runs: str, out_dir: str) -> list[str]:
 
 
 def section(f: dict) -> list[str]:
+    learned = list(f["heldout_w3_mse"])  # learned_phi_<c>
+    dims = ", ".join(name.rsplit("_", 1)[1] for name in learned)
+    jobs = ", ".join(f"`phi_{name.rsplit('_', 1)[1]}`" for name in learned)
     lines = [
         "## Fig. 5B: the first 30 episodes, true and learned features",
         "",
         "GPE + GPI with w regressed online on w3's reward, evaluated after each training "
         "episode: with the true phi over Pi12 (the first 30 episodes of `regress_w`), and "
-        "with phi_tilde of dimension 2, 3, 4 learned by multitask regression (the three "
+        f"with phi_tilde of dimension {dims} learned by multitask regression (together "
         "on one stream of data, `phi_features`, each as it would learn alone), its SFs "
-        "learned for eye(c) "
-        "(`phi_2`, `phi_3`, `phi_4`). The paper shows the learned features reaching the "
+        f"learned for eye(c) ({jobs}). The paper shows the learned features reaching the "
         "true features' level within these episodes (protocol 4.2 gives no number).",
         "",
         "| features | " + " | ".join(f"episode {e}" for e in EPISODES) + " |",
         "|---|---|---|---|---|",
     ]
-    for name in ("true_phi", *(f"learned_phi_{c}" for c in DIMS)):
+    for name in ("true_phi", *learned):
         cells = []
         for e in EPISODES:
             p = [q for q in f[name] if q["episodes"] == e]

@@ -40,6 +40,7 @@ class Budget:
     fig5b_episodes: int  # the learned features' regressed w (Fig. 5B shows 30 episodes)
     phi_iterations: int | None  # feature regression (config: 2,000, filling for 500)
     phi_sf_episodes: int | None  # SFs over phi_tilde (config: 20,000)
+    phi_dims: tuple[int, ...]  # Fig. 5B: the dimensions of the learned features
     gpi_episodes: int  # Fig. 6: per task and seed
     final_eval_episodes: int  # per seed, at the end of every training run
     eval_points: int | None = None  # evaluation points of a curve (None: the config's)
@@ -74,6 +75,7 @@ SCALES = {
         fig5b_episodes=30,
         phi_iterations=None,
         phi_sf_episodes=None,
+        phi_dims=(2, 3, 4),
         gpi_episodes=100,
         final_eval_episodes=1000,
         side_by_side=False,
@@ -90,6 +92,7 @@ SCALES = {
         fig5b_episodes=30,
         phi_iterations=400,
         phi_sf_episodes=2500,
+        phi_dims=(2, 3, 4),
         gpi_episodes=25,
         final_eval_episodes=200,
         eval_points=10,
@@ -106,6 +109,7 @@ SCALES = {
         fig5b_episodes=2,
         phi_iterations=20,
         phi_sf_episodes=20,
+        phi_dims=(2,),
         gpi_episodes=2,
         final_eval_episodes=4,
         eval_points=2,
