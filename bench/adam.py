@@ -55,13 +55,14 @@ def main(argv):
     import jax
     import optax
 
-    from sfagents import learner, train
+    from sfagents import learner
+    from sfagents.trainer import Trainer
 
     ours = learner.adam
     trainers = {}
     for name, adam in (("optax.adam", optax.adam), ("learner.adam", ours)):
         learner.adam = adam  # `learner.optimizer` reads it when the chunk is traced
-        trainer = train.Trainer(settings(_RUN.value))
+        trainer = Trainer(settings(_RUN.value))
         start = time.time()
         trainer.precompile()
         state, row = trainer.chunk(trainer.init())

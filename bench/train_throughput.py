@@ -74,7 +74,8 @@ def worker() -> dict:
     import jax
 
     from configs import dqn_w3, sf_library
-    from sfagents import config, learner, parallel, train
+    from sfagents import config, learner, parallel
+    from sfagents.trainer import Trainer
 
     if _WHAT.value == "matmul":  # fp32 matmul peak: one large square product
         n = 2048
@@ -90,7 +91,7 @@ def worker() -> dict:
     c.num_seeds = _SEEDS.value
     s = config.validate(c)
     mesh = parallel.seed_mesh(s.num_seeds, _DEVICES.value)
-    trainer = train.Trainer(s, mesh=mesh)
+    trainer = Trainer(s, mesh=mesh)
     state = trainer.init()
     if _WHAT.value == "chunk":  # the reference protocol's train step, 10^4 transitions per seed
         holder = [state]

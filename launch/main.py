@@ -190,13 +190,14 @@ def _remove(workdir: str) -> None:
 
 def validate_train(config, workdir: str):
     del workdir
-    from sfagents import agents, parallel, train
+    from sfagents import agents, parallel
     from sfagents import config as config_lib
+    from sfagents.trainer import check_seed_groups
 
     try:
         settings = config_lib.validate(config)
         mesh = parallel.seed_mesh(settings.num_seeds, settings.num_devices)
-        train.check_seed_groups(settings.seed_groups, settings.num_seeds, mesh.size)
+        check_seed_groups(settings.seed_groups, settings.num_seeds, mesh.size)
         agents.build(settings)  # e.g. omega loads its SF library here
     except (config_lib.ConfigError, ValueError) as error:
         fail(str(error))

@@ -7,7 +7,7 @@ product of the axes, the first axis outermost; each is the base config with
 one value per axis, validated like a single run (`config.validate`).
 
 Members whose configs differ only in `BATCHED` fields (the seed and the
-hyperparameters of `train.TRACED_HYPERS`) form one group: one `Trainer` whose
+hyperparameters of `TRACED_HYPERS`) form one group: one `Trainer` whose
 seeds axis holds every (member, seed) slot, exactly as each member's own run
 would seed it, with the learning rate and epsilon as traced per-slot values.
 Groups differ in something that changes the program (agent, shapes, budgets)
@@ -31,7 +31,7 @@ import ml_collections
 import numpy as np
 
 from sfagents import config as config_lib
-from sfagents.train import TRACED_HYPERS, Slots, slots_of
+from sfagents.trainer import TRACED_HYPERS, Slots, slots_of
 
 BATCHED = ("seed", *TRACED_HYPERS)  # fields in which members of one group may differ
 SYNTAX = "field=[v1,v2,...] (Python or JSON literals) or field=range(a[,b[,c]])"
@@ -192,7 +192,7 @@ def groups(all_members: list[Member]) -> list[Group]:
 
 
 def hypers_of(s: config_lib.Settings) -> dict[str, float]:
-    """The settings' values of `train.TRACED_HYPERS`."""
+    """The settings' values of `TRACED_HYPERS`."""
     return {"learner.learning_rate": s.learner.learning_rate, "actor.epsilon": s.epsilon}
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from sfagents import atomic, metrics, parallel, plots, train
 from sfagents.sweep import Group, Member, group_slots
+from sfagents.trainer import Trainer
 
 GROUPS = "_groups"
 
@@ -34,7 +35,7 @@ def run_group(workdir: str, group: Group, progress: bool = True) -> list[dict]:
     num_devices = len(jax.devices())
     slots, starts = group_slots(group, num_devices)
     first = group.members[0].settings
-    trainer = train.Trainer(first, mesh=parallel.global_mesh(len(slots.seed)), slots=slots)
+    trainer = Trainer(first, mesh=parallel.global_mesh(len(slots.seed)), slots=slots)
     outputs = [
         train.Output(m.settings, os.path.join(workdir, m.name), start)
         for m, start in zip(group.members, starts, strict=True)

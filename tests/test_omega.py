@@ -22,6 +22,7 @@ from sfagents.agents import dqn, omega
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import Scavenger
 from sfagents.runtime import programs
+from sfagents.trainer import Trainer
 from sfagents.types import Transition
 
 ENV = Scavenger()
@@ -521,10 +522,10 @@ def test_fixed_w_baselines_compile_with_the_run_and_not_after(sf_library, tmp_pa
         handed.extend(extra)
         raise _Precompiled
 
-    monkeypatch.setattr(train.Trainer, "precompile", precompile)
+    monkeypatch.setattr(Trainer, "precompile", precompile)
     with pytest.raises(_Precompiled):
         train.run_outputs(
-            train.Trainer(s), [train.Output(s, str(tmp_path))], str(tmp_path / "checkpoints")
+            Trainer(s), [train.Output(s, str(tmp_path))], str(tmp_path / "checkpoints")
         )
     assert len(handed) == 1
     with Compiles() as before:

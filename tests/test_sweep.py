@@ -12,7 +12,8 @@ import pytest
 from launcher import environment, launch
 
 from configs import dqn_w3
-from sfagents import config, sweep, train
+from sfagents import config, sweep
+from sfagents.trainer import slots_of
 
 CONFIG = "configs/dqn_w3.py:quick"
 TINY = (
@@ -114,7 +115,7 @@ def test_group_slots_repeat_each_members_own_seeds_and_pad():
     np.testing.assert_array_equal(slots.final_seed[:6], [10**6] * 3 + [10**6 + 7] * 3)
     lr = slots.hypers["learner.learning_rate"]
     np.testing.assert_array_equal(lr[:12], np.repeat(np.float32([1e-3, 1e-4]), 6))
-    alone = train.slots_of(group.members[1].settings)
+    alone = slots_of(group.members[1].settings)
     np.testing.assert_array_equal(slots.seed[3:6], alone.seed)
     np.testing.assert_array_equal(slots.final_seed[3:6], alone.final_seed)
 

@@ -17,6 +17,7 @@ from sfagents.agents import dqn
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import Scavenger
 from sfagents.runtime import programs
+from sfagents.trainer import Trainer, ema_update
 
 DEFAULT_LEVEL = {"xla_backend_optimization_level": 3}  # XLA's default for the CPU backend
 
@@ -53,7 +54,7 @@ def leaves(state):
 
 
 def test_train_step_is_traced_once_and_learns_something():
-    trainer = train.Trainer(settings())
+    trainer = Trainer(settings())
     state = trainer.init()
     state, rows = run_chunks(trainer, state, 4)
     assert trainer.num_traces == 1
@@ -63,7 +64,7 @@ def test_train_step_is_traced_once_and_learns_something():
 
 
 def test_two_seeds_give_different_results():
-    _, rows = run_chunks(train.Trainer(settings()), train.Trainer(settings()).init(), 1)
+    _, rows = run_chunks(Trainer(settings()), Trainer(settings()).init(), 1)
     loss = rows[0]["loss"]
     assert loss[0] != loss[1]
 
@@ -71,8 +72,8 @@ def test_two_seeds_give_different_results():
 def test_sharded_over_two_devices_equals_one_device():
     assert len(jax.devices()) >= 2, "conftest gives JAX two CPU devices"
     s = settings()
-    one = train.Trainer(s, mesh=parallel.seed_mesh(2, 1))
-    two = train.Trainer(s, mesh=parallel.seed_mesh(2, 2))
+    one = Trainer(s, mesh=parallel.seed_mesh(2, 1))
+    two = Trainer(s, mesh=parallel.seed_mesh(2, 2))
     state_one, rows_one = run_chunks(one, one.init(), 2)
     state_two, rows_two = run_chunks(two, two.init(), 2)
     assert state_two.seeds.ema.sharding.num_devices == 2
@@ -86,15 +87,15 @@ def test_sharded_over_two_devices_equals_one_device():
 def test_sharded_seeds_never_communicate_inside_a_chunk():
     """Each device steps only its own seeds: the sharded chunk has no collective (a top-k in
     the environment's reset once gathered every seed's draws at every episode start)."""
-    two = train.Trainer(settings(), mesh=parallel.seed_mesh(2, 2))
+    two = Trainer(settings(), mesh=parallel.seed_mesh(2, 2))
     compiled = two._chunk.lower(two.init(), two._hypers, two._env_params).compile()
     assert "_spmd" in compiled.as_text()  # partitioned over the two devices
     assert parallel.collectives(compiled) == []
 
 
 def test_vmapped_seeds_equal_separate_runs():
-    both = train.Trainer(settings(num_seeds=2, seed=0))
-    alone = train.Trainer(settings(num_seeds=1, seed=1))
+    both = Trainer(settings(num_seeds=2, seed=0))
+    alone = Trainer(settings(num_seeds=1, seed=1))
     _, rows_both = run_chunks(both, both.init(), 2)
     _, rows_alone = run_chunks(alone, alone.init(), 2)
     for a, b in zip(rows_both, rows_alone, strict=True):
@@ -104,16 +105,16 @@ def test_vmapped_seeds_equal_separate_runs():
 
 def test_resumed_from_a_checkpoint_equals_uninterrupted(tmp_path):
     s = settings()
-    trainer = train.Trainer(s)
+    trainer = Trainer(s)
     _, rows_straight = run_chunks(trainer, trainer.init(), 4)
 
-    first = train.Trainer(s)
+    first = Trainer(s)
     state, rows_a = run_chunks(first, first.init(), 2)
     ckpt = checkpointing.Checkpointer(str(tmp_path / "ckpt"), keep=2)
     ckpt.save(2, state)
     ckpt.close()
 
-    second = train.Trainer(s)
+    second = Trainer(s)
     ckpt = checkpointing.Checkpointer(str(tmp_path / "ckpt"), keep=2)
     step, restored = ckpt.restore_latest(second.init())
     assert step == 2 and int(restored.num_evals) == 2
@@ -128,10 +129,10 @@ def test_ema_update_matches_the_reference_loop():
     ema = 0.3
     for r in np.asarray(returns):
         ema = 0.995 * ema + 0.005 * r
-    np.testing.assert_allclose(train.ema_update(jnp.float32(0.3), returns), ema, rtol=1e-6)
+    np.testing.assert_allclose(ema_update(jnp.float32(0.3), returns), ema, rtol=1e-6)
     # It lags: 39% of a constant level after 100 updates (protocol section 3).
-    np.testing.assert_allclose(train.ema_update(0.0, jnp.ones(100)), 1 - 0.995**100, rtol=1e-5)
-    assert abs(float(train.ema_update(0.0, jnp.ones(100))) - 0.394) < 0.001
+    np.testing.assert_allclose(ema_update(0.0, jnp.ones(100)), 1 - 0.995**100, rtol=1e-5)
+    assert abs(float(ema_update(0.0, jnp.ones(100))) - 0.394) < 0.001
 
 
 @pytest.mark.parametrize("num_envs, num_steps, start", [(3, 7, 0), (2, 12, 45)])
@@ -169,12 +170,12 @@ def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
     built = []
     unoptimised = programs.jit_unoptimised
     monkeypatch.setattr(runtime, "jit_once", lambda f: built.append(f) or unoptimised(f))
-    trainer = train.Trainer(s)
+    trainer = Trainer(s)
     state, _ = run_chunks(trainer, trainer.init(), 2)
     unoptimised = trainer.final_evaluation(state)
     with monkeypatch.context() as m:  # XLA's default level (conftest.py compiles at -O0)
         m.setattr(jax, "jit", functools.partial(jax.jit, compiler_options=DEFAULT_LEVEL))
-        optimised = train.Trainer(dataclasses.replace(s, final_eval_unoptimised=False))
+        optimised = Trainer(dataclasses.replace(s, final_eval_unoptimised=False))
     assert len(built) == 1  # the first trainer's final evaluation only
     optimised = optimised.final_evaluation(state)
     np.testing.assert_array_equal(unoptimised, optimised)
@@ -188,9 +189,9 @@ def test_precompiled_run_compiles_nothing_more_and_gives_the_same_numbers(device
     s = settings(**{"train.final_eval_episodes": 4})
     mesh = parallel.seed_mesh(2, devices)
     with Compiles() as before:
-        train.Trainer(s, mesh=mesh).precompile()
+        Trainer(s, mesh=mesh).precompile()
     assert before.count >= 3
-    fresh, precompiled = train.Trainer(s, mesh=mesh), train.Trainer(s, mesh=mesh)
+    fresh, precompiled = Trainer(s, mesh=mesh), Trainer(s, mesh=mesh)
     precompiled.precompile()
     with Compiles() as after:
         state, rows = run_chunks(precompiled, precompiled.init(), 2)
@@ -213,7 +214,7 @@ def test_run_without_final_evaluation_compiles_and_runs_none(tmp_path):
         workdir.mkdir()
         with Compiles() as compiled:
             (results,) = train.run_outputs(
-                train.Trainer(s), [train.Output(s, str(workdir))], str(workdir / "checkpoints")
+                Trainer(s), [train.Output(s, str(workdir))], str(workdir / "checkpoints")
             )
         outputs[episodes] = compiled.names, results, (workdir / "metrics.jsonl").read_text()
     (names_none, none, rows_none), (names_final, final, rows_final) = outputs[0], outputs[4]
@@ -236,7 +237,7 @@ def test_seeds_trained_in_groups_match_the_seeds_trained_together():
     out = {}
     for groups in (1, 2):
         s = settings(num_seeds=6, **{"train.seed_groups": groups})
-        trainer = train.Trainer(s, mesh=mesh)
+        trainer = Trainer(s, mesh=mesh)
         state, rows = run_chunks(trainer, trainer.init(), 2)
         out[groups] = jax.tree.map(np.asarray, (state.seeds.learner.params, rows))
     for a, b in zip(jax.tree.leaves(out[1]), jax.tree.leaves(out[2]), strict=True):
@@ -244,4 +245,4 @@ def test_seeds_trained_in_groups_match_the_seeds_trained_together():
     kernel = max(jax.tree.leaves(out[1][0]), key=np.size)
     assert not np.allclose(kernel[0], kernel[1])  # six different seeds, each in its slot
     with pytest.raises(ValueError, match=r"train.seed_groups=4 is invalid: allowed 1 to 3"):
-        train.Trainer(settings(num_seeds=6, **{"train.seed_groups": 4}), mesh=mesh)
+        Trainer(settings(num_seeds=6, **{"train.seed_groups": 4}), mesh=mesh)
