@@ -1,7 +1,7 @@
-"""Sweeps over several processes (`jax.distributed` on 127.0.0.1, gloo collectives):
-2 processes x 1 device write the same bytes as 1 process x 2 devices; a killed process
-stops its peer with one line within the peer timeout; rerunning resumes to the same results.
-Cluster settings resolve from flags, then JAX's and SLURM's variables."""
+"""Sweeps over several processes (`jax.distributed` on 127.0.0.1, gloo collectives): a
+killed process stops its peer with one line within the peer timeout, and rerunning the 2
+processes x 1 device resumes to the same bytes as 1 process x 2 devices writes without a
+stop. Cluster settings resolve from flags, then JAX's and SLURM's variables."""
 
 from __future__ import annotations
 
@@ -85,14 +85,6 @@ def one_process(tmp_path_factory) -> pathlib.Path:
     return workdir
 
 
-def test_two_processes_write_what_one_process_writes(one_process, tmp_path):
-    workdir = tmp_path / "sweep"
-    procs = start_pair(workdir, tmp_path / "logs")
-    finish(procs, tmp_path / "logs")
-    assert outputs(workdir) == outputs(one_process)
-    assert (workdir / "summary.md").read_text().count("| learning_rate=") == 2
-
-
 def test_a_killed_process_stops_its_peer_and_a_rerun_resumes(one_process, tmp_path):
     workdir, logs = tmp_path / "sweep", tmp_path / "logs"
     procs = start_pair(workdir, logs)
@@ -110,8 +102,11 @@ def test_a_killed_process_stops_its_peer_and_a_rerun_resumes(one_process, tmp_pa
     assert err.startswith("error: process 0: ") and "Rerun the same command" in err, err
     assert len(rows.read_text().splitlines()) < 8  # stopped mid-run
 
+    # The rerun resumes the two processes' checkpoint: the rows before the kill and after it,
+    # and the results, are what one process with two devices writes without a stop.
     finish(start_pair(workdir, tmp_path / "logs2"), tmp_path / "logs2")
     assert outputs(workdir) == outputs(one_process)
+    assert (workdir / "summary.md").read_text().count("| learning_rate=") == 2
 
 
 @pytest.mark.parametrize(
