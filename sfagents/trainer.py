@@ -217,9 +217,13 @@ class Trainer:
         return self._init(*self._init_args())
 
     def _init_args(self) -> tuple:
+        return self._per_seed_args(self.slots.seed)
+
+    def _per_seed_args(self, seeds: np.ndarray) -> tuple:
+        """(seeds, slot indices) sharded over the mesh's seeds axis, and the env params."""
         per_seed = parallel.per_seed(self.mesh)
         return (
-            parallel.put(self.slots.seed, per_seed),
+            parallel.put(seeds, per_seed),
             parallel.put(self.slots.index, per_seed),
             self._env_params,
         )
@@ -299,12 +303,7 @@ class Trainer:
         return parallel.to_host(returns)
 
     def _final_args(self) -> tuple:
-        per_seed = parallel.per_seed(self.mesh)
-        return (
-            parallel.put(self.slots.final_seed, per_seed),
-            parallel.put(self.slots.index, per_seed),
-            self._env_params,
-        )
+        return self._per_seed_args(self.slots.final_seed)
 
     def _final_one(self, params, base: jax.Array, i: jax.Array, env_params) -> jax.Array:
         key = jax.random.fold_in(jax.random.key(base), i)

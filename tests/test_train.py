@@ -19,7 +19,7 @@ from sfagents.envs.scavenger import Scavenger
 from sfagents.runtime import programs
 from sfagents.trainer import Trainer, ema_update
 
-DEFAULT_LEVEL = {"xla_backend_optimization_level": 3}  # XLA's default for the CPU backend
+DEFAULT_LEVEL = {"xla_backend_optimization_level": 3}  # an optimised build (LLVM -O3)
 
 
 def settings(**overrides):
@@ -173,7 +173,7 @@ def test_final_evaluation_compiles_unoptimised_to_the_same_numbers(monkeypatch):
     trainer = Trainer(s)
     state, _ = run_chunks(trainer, trainer.init(), 2)
     unoptimised = trainer.final_evaluation(state)
-    with monkeypatch.context() as m:  # XLA's default level (conftest.py compiles at -O0)
+    with monkeypatch.context() as m:  # optimised, though conftest.py compiles at -O0
         m.setattr(jax, "jit", functools.partial(jax.jit, compiler_options=DEFAULT_LEVEL))
         optimised = Trainer(dataclasses.replace(s, final_eval_unoptimised=False))
     assert len(built) == 1  # the first trainer's final evaluation only

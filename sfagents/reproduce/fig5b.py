@@ -93,16 +93,16 @@ def draw(runs: str, out_dir: str) -> list[str]:
 
 def section(f: dict) -> list[str]:
     learned = list(f["heldout_w3_mse"])  # learned_phi_<c>
-    dims = ", ".join(name.rsplit("_", 1)[1] for name in learned)
-    jobs = ", ".join(f"`phi_{name.rsplit('_', 1)[1]}`" for name in learned)
+    dims = [name.removeprefix("learned_phi_") for name in learned]
     lines = [
         "## Fig. 5B: the first 30 episodes, true and learned features",
         "",
         "GPE + GPI with w regressed online on w3's reward, evaluated after each training "
         "episode: with the true phi over Pi12 (the first 30 episodes of `regress_w`), and "
-        f"with phi_tilde of dimension {dims} learned by multitask regression (together "
-        "on one stream of data, `phi_features`, each as it would learn alone), its SFs "
-        f"learned for eye(c) ({jobs}). The paper shows the learned features reaching the "
+        f"with phi_tilde of dimension {', '.join(dims)} learned by multitask regression "
+        "(together on one stream of data, `phi_features`, each as it would learn alone), "
+        f"its SFs learned for eye(c) ({', '.join(f'`phi_{c}`' for c in dims)}). The paper "
+        "shows the learned features reaching the "
         "true features' level within these episodes (protocol 4.2 gives no number).",
         "",
         "| features | " + " | ".join(f"episode {e}" for e in EPISODES) + " |",
