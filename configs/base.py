@@ -64,6 +64,9 @@ def get_config() -> ml_collections.ConfigDict:
     c.phi_learning.data_episodes = 10  # stage 1: random-policy episodes per filling iteration
     c.phi_learning.data_episode_length = 100  # stage 1: their length
     c.phi_learning.min_size = 1000  # stage 1: transitions kept before the first step
+    # stage 1: the tasks regressed (paper: w1, w2, w5, w4) and the held-out one (w3)
+    c.phi_learning.train_tasks = ((1.0, 0.0), (0.0, 1.0), (1.0, 1.0), (-1.0, 1.0))
+    c.phi_learning.heldout_w = (1.0, -1.0)
     c.phi_learning.sf_episode_length = 40  # stage 2: SF training episodes' length
     c.phi_learning.sf_eval_points = 20  # stage 2: evaluation points (if they divide)
     c.phi_learning.regress_learning_rate = 3e-2  # stage 3: Adam step of the online w

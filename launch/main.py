@@ -228,6 +228,7 @@ def validate_phi_learning(config, workdir: str) -> None:
     dim = config.phi_learning.dim
     if not _positive(dim):
         fail(f"config.phi_learning.dim={dim!r} is invalid: allowed an int >= 1")
+    _validate_regression_tasks(config)
     if config.phi_learning.model:
         try:
             phi_learning.train_features(config, workdir)  # reads the model's dimension
@@ -254,6 +255,31 @@ def validate_phi_features(config, workdir: str) -> None:
     dims = tuple(config.phi_learning.dims)
     if not dims or len(set(dims)) != len(dims) or not all(_positive(d) for d in dims):
         fail(f"config.phi_learning.dims={dims!r} is invalid: allowed distinct ints >= 1")
+    _validate_regression_tasks(config)
+
+
+def _validate_regression_tasks(config) -> None:
+    """The environment, and stage 1's training and held-out tasks: vectors of its D."""
+    from sfagents import config as config_lib
+    from sfagents import envs
+
+    try:
+        env = config_lib.environment(config)[0]
+        tasks = config.phi_learning.train_tasks
+        if not isinstance(tasks, tuple | list) or not tasks:
+            raise ValueError(
+                f"config.phi_learning.train_tasks={tasks!r} is invalid: allowed a non-empty "
+                f"tuple of task vectors of {env.num_features} numbers"
+            )
+        for w in tasks:
+            if not envs.check_w(env, w, "config.phi_learning.train_tasks").any():
+                raise ValueError(
+                    f"config.phi_learning.train_tasks={tasks!r} is invalid: allowed nonzero "
+                    "vectors (each is scaled to unit norm)"
+                )
+        envs.check_w(env, config.phi_learning.heldout_w, "config.phi_learning.heldout_w")
+    except ValueError as error:  # ConfigError too
+        fail(str(error))
 
 
 def run_phi_features(config, workdir: str, checked) -> dict:

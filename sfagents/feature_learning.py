@@ -27,18 +27,11 @@ import optax
 
 from sfagents import learner as learner_lib
 from sfagents import networks
-from sfagents.envs import wrappers
-from sfagents.envs.scavenger import Scavenger
+from sfagents.envs import base, wrappers
 
-# The data of the paper's protocol: Scavenger, as a random policy sees it. Another
-# environment may stand in if, like Scavenger, it has `observe(state)` and `num_objects`
-# (the most features one episode can collect).
-DEFAULT_INPUTS = Scavenger().inputs()
-NUM_ACTIONS = Scavenger.num_actions
-
-# The training tasks w1, w2, w5, w4 of the paper, each scaled to unit norm (w3 is held out).
-TRAIN_TASKS = np.array([[1, 0], [0, 1], [1, 1], [-1, 1]], np.float32)
-TRAIN_TASKS = TRAIN_TASKS / np.linalg.norm(TRAIN_TASKS, axis=1, keepdims=True)
+# The paper's training tasks w1, w2, w5, w4 on Scavenger (w3 = [1, -1] is held out); the
+# regression scales each to unit norm (`unit_tasks`).
+PAPER_TASKS = ((1.0, 0.0), (0.0, 1.0), (1.0, 1.0), (-1.0, 1.0))
 
 
 class Settings(NamedTuple):
@@ -52,19 +45,27 @@ class Settings(NamedTuple):
     episode_length: int = 100
     min_size: int = 1000
     steps_per_iteration: int = 10
+    tasks: tuple = PAPER_TASKS  # the k training task vectors [k][D], any scale
 
 
-def model(dim: int, hidden=(64, 128), inputs=DEFAULT_INPUTS) -> networks.MLP:
-    """The MLP behind phi_tilde: obs [..., *obs_shape] -> [..., A * c] (pre-sigmoid)."""
-    return networks.MLP(inputs, tuple(hidden), NUM_ACTIONS * dim)
+def unit_tasks(tasks) -> np.ndarray:
+    """The training tasks [k, D] as float32, each row scaled to unit L2 norm."""
+    tasks = np.asarray(tasks, np.float32)
+    return tasks / np.linalg.norm(tasks, axis=1, keepdims=True)
+
+
+def model(dim: int, hidden, env: base.Environment) -> networks.MLP:
+    """The MLP behind phi_tilde over `env`'s observations: obs [..., *obs_shape] ->
+    [..., A * c] (pre-sigmoid), reading the inputs the environment declares."""
+    return networks.MLP(env.inputs(), tuple(hidden), env.num_actions * dim)
 
 
 def phi_tilde(
-    net: networks.MLP, params, obs: jax.Array, action: jax.Array, cut: bool = False
+    net: networks.MLP, params, obs: jax.Array, action: jax.Array, dim: int, cut: bool = False
 ) -> jax.Array:
-    """sigmoid(MLP(s)[a]): obs [B, 11, 11, C] (or, with `cut`, its inputs the network reads,
-    `net.inputs.flat(obs)` [B, n]), action int [B] -> features [B, c] in (0, 1)."""
-    logits = net.apply(params, obs, cut).reshape(*action.shape, NUM_ACTIONS, -1)
+    """sigmoid(MLP(s)[a]): obs [B, *obs_shape] (or, with `cut`, the inputs the network reads,
+    `net.inputs.flat(obs)` [B, n]), action int [B] -> features [B, c] in (0, 1), c = `dim`."""
+    logits = net.apply(params, obs, cut).reshape(*action.shape, -1, dim)
     chosen = jnp.take_along_axis(logits, action[..., None, None], axis=-2)[..., 0, :]
     return jax.nn.sigmoid(chosen)
 
@@ -91,7 +92,8 @@ def init_learner(net, key, obs_shape, dim: int, num_tasks: int, learning_rate: f
 
 def regression_loss(net, params, head, obs, action, targets, cut: bool = False) -> jax.Array:
     """Mean over batch and tasks of (phi_tilde(s, a) . W[:, j] - r_j)^2; targets [B, k]."""
-    return jnp.mean((phi_tilde(net, params, obs, action, cut) @ head - targets) ** 2)
+    features = phi_tilde(net, params, obs, action, head.shape[0], cut)
+    return jnp.mean((features @ head - targets) ** 2)
 
 
 def multitask_step(
@@ -108,8 +110,9 @@ def multitask_step(
 
 
 class Buffer(NamedTuple):
-    """Kept transitions: obs uint8 [N, n] (the inputs the network reads of each image,
-    `Environment.inputs`), action int32 [N], phi float32 [N, D], size []."""
+    """Kept transitions: obs [N, n] (the inputs the network reads of each observation,
+    `Environment.inputs`, in the environment's `obs_dtype`), action int32 [N], phi float32
+    [N, D], size []."""
 
     obs: jax.Array
     action: jax.Array
@@ -125,30 +128,34 @@ def balanced_keep(key: jax.Array, picked: jax.Array) -> jax.Array:
     return picked | (rank < n_picked)
 
 
-def collect(key: jax.Array, env: Scavenger, num_episodes: int) -> tuple:
-    """One iteration's data: `num_episodes` random-policy episodes, flattened to [T * E]."""
+def collect(key: jax.Array, env: base.Environment, num_episodes: int) -> tuple:
+    """One iteration's data: `num_episodes` random-policy runs of `env.episode_length`
+    steps (episodes that end sooner are reset), flattened to [T * E]."""
     key_reset, key_run = jax.random.split(key)
     params = env.default_params()  # the features do not depend on the task
     state = wrappers.reset(key_reset, env, params, (num_episodes,))
+    # An environment with `observe(state)` has its observations drawn after the loop, all
+    # at once, from the states the loop keeps (the loop's own are then unused, and XLA
+    # drops them): the same observations, in one batched pass instead of one per step.
+    observe = getattr(env, "observe", None)
 
     def one_step(state, key):
         key_action, key_env = jax.random.split(key)
         action = jax.random.randint(key_action, (num_episodes,), 0, env.num_actions)
-        next_state, out = wrappers.step(key_env, state, action, env, params, auto_reset=False)
-        return next_state, (state.env, action, out.phi)
+        next_state, out = wrappers.step(
+            key_env, state, action, env, params, auto_reset=not env.fixed_horizon
+        )
+        return next_state, (state.env if observe else state.obs, action, out.phi)
 
-    # The images are drawn after the loop, all at once, from the states the loop keeps (the
-    # loop's own image is then unused, and XLA drops it): the same images, in one batched
-    # pass instead of one small pass per step.
-    _, (states, action, phi) = jax.lax.scan(
+    _, (seen, action, phi) = jax.lax.scan(
         one_step, state, jax.random.split(key_run, env.episode_length)
     )
-    obs = jax.vmap(jax.vmap(env.observe))(states)
+    obs = jax.vmap(jax.vmap(observe))(seen) if observe else seen
     flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
     return flat(obs), flat(action), flat(phi)
 
 
-def add(buffer: Buffer, key: jax.Array, obs, action, phi, inputs=DEFAULT_INPUTS) -> Buffer:
+def add(buffer: Buffer, key: jax.Array, obs, action, phi, inputs) -> Buffer:
     """Appends the balanced subset of a batch (kept ones in order; the rest dropped)."""
     keep = balanced_keep(key, jnp.any(phi != 0, axis=-1))
     capacity = buffer.action.shape[0]
@@ -163,8 +170,9 @@ def add(buffer: Buffer, key: jax.Array, obs, action, phi, inputs=DEFAULT_INPUTS)
     )
 
 
-def train(key: jax.Array, settings: Settings, env: Scavenger | None = None):
-    """The whole reference protocol for one seed: returns (params, head, losses [iterations]).
+def train(key: jax.Array, settings: Settings, env: base.Environment):
+    """The whole reference protocol for one seed, on data of `env` (its episodes last
+    `settings.episode_length`): returns (params, head, losses [iterations]).
 
     jit- and vmap-able over keys (seeds).
     """
@@ -172,7 +180,7 @@ def train(key: jax.Array, settings: Settings, env: Scavenger | None = None):
 
 
 def train_together(
-    key: jax.Array, settings: Settings, dims: tuple[int, ...], env: Scavenger | None = None
+    key: jax.Array, settings: Settings, dims: tuple[int, ...], env: base.Environment
 ) -> list[tuple]:
     """`train` for several feature dimensions c at once, on one stream of data: per c in
     `dims`, (params, head, losses), each what `train` gives for that c alone (the same keys:
@@ -181,20 +189,23 @@ def train_together(
     jit- and vmap-able over keys (seeds).
     """
     s = settings
-    env = env or Scavenger(episode_length=s.episode_length)
+    env = env.with_episode_length(s.episode_length)
     inputs = env.inputs()
-    nets = [model(dim, s.hidden, inputs) for dim in dims]
-    tasks = jnp.asarray(TRAIN_TASKS)
-    per_iteration = 2 * s.episodes_per_iteration * env.num_objects  # at most 2 x pickups
+    nets = [model(dim, s.hidden, env) for dim in dims]
+    tasks = jnp.asarray(unit_tasks(s.tasks))
+    # At most twice the steps with a nonzero phi (`balanced_keep`); a run of episode_length
+    # steps is one episode only at a fixed horizon (others reset and go on).
+    bound = env.max_feature_steps if env.fixed_horizon else env.episode_length
+    per_iteration = 2 * s.episodes_per_iteration * bound
     capacity = s.fill_iterations * per_iteration
     key_init, key_loop = jax.random.split(key)
     learners = [
         init_learner(net, key_init, env.obs_shape, dim, len(tasks), s.learning_rate)
         for net, dim in zip(nets, dims, strict=True)
     ]
-    kept = jax.eval_shape(inputs.flat, jax.ShapeDtypeStruct(env.obs_shape, jnp.uint8))
+    kept = jax.eval_shape(inputs.flat, jax.ShapeDtypeStruct(env.obs_shape, env.obs_dtype))
     buffer = Buffer(
-        obs=jnp.zeros((capacity, *kept.shape), jnp.uint8),
+        obs=jnp.zeros((capacity, *kept.shape), env.obs_dtype),
         action=jnp.zeros((capacity,), jnp.int32),
         phi=jnp.zeros((capacity, env.num_features), jnp.float32),
         size=jnp.zeros((), jnp.int32),
@@ -236,7 +247,9 @@ def train_together(
     ]
 
 
-def heldout_regression_error(net, params, key: jax.Array, w, env: Scavenger, episodes: int = 100):
+def heldout_regression_error(
+    net, params, key: jax.Array, w, env: base.Environment, episodes: int = 100
+):
     """How well phi_tilde explains a task it was not trained on: fresh balanced random-policy
     data, the least-squares fit of r = phi . w on phi_tilde (paper Exp. 9), and its mean
     squared error and fraction of unexplained variance on those transitions."""
@@ -245,7 +258,8 @@ def heldout_regression_error(net, params, key: jax.Array, w, env: Scavenger, epi
     key_data, key_keep = jax.random.split(key)
     obs, action, phi = collect(key_data, env, episodes)
     keep = balanced_keep(key_keep, jnp.any(phi != 0, axis=-1))
-    features = phi_tilde(net, params, obs, action) * keep[:, None]
+    dim = net.num_outputs // env.num_actions
+    features = phi_tilde(net, params, obs, action, dim) * keep[:, None]
     r = (phi @ jnp.asarray(w, jnp.float32)) * keep
     stats = task_inference.accumulate(
         task_inference.init_statistics(features.shape[1]), features, r
@@ -269,11 +283,14 @@ class FeatureModel(NamedTuple):
 
     def __call__(self, params, obs, action):
         """phi_tilde for one seed's params: obs [B, ...], action [B] -> [B, c]."""
-        return phi_tilde(self.net, params, obs, action)
+        return phi_tilde(self.net, params, obs, action, self.dim)
 
 
-def save_model(path: str, params, dim: int, hidden, info: dict | None = None) -> None:
-    """Writes the phi_tilde parameters [S, ...] (orbax) and metadata.json under `path`."""
+def save_model(
+    path: str, params, dim: int, hidden, env: base.Environment, info: dict | None = None
+) -> None:
+    """Writes the phi_tilde parameters [S, ...] (orbax) and metadata.json under `path`,
+    with the observation shape and action count of the environment it reads."""
     import json
     import os
     import shutil
@@ -290,7 +307,14 @@ def save_model(path: str, params, dim: int, hidden, info: dict | None = None) ->
         checkpointer.wait_until_finished()
         checkpointer.close()
         num_seeds = jax.tree.leaves(params)[0].shape[0]
-        meta = {"dim": dim, "hidden": list(hidden), "num_seeds": num_seeds, **(info or {})}
+        meta = {
+            "dim": dim,
+            "hidden": list(hidden),
+            "num_seeds": num_seeds,
+            "obs_shape": list(env.obs_shape),
+            "num_actions": env.num_actions,
+            **(info or {}),
+        }
         with open(os.path.join(tmp, "metadata.json"), "w") as f:
             json.dump(meta, f, indent=2)
         shutil.rmtree(path, ignore_errors=True)
@@ -316,19 +340,27 @@ def read_metadata(path: str) -> dict:
         raise ValueError(f"feature model {path!r} is corrupt: {type(error).__name__}") from None
 
 
-def load_model(path: str) -> FeatureModel:
-    """Reads a model written by `save_model`; ValueError naming the path if missing or corrupt."""
+def load_model(path: str, env: base.Environment) -> FeatureModel:
+    """Reads a model written by `save_model` for the observations and actions of `env`;
+    ValueError naming the path if missing, corrupt or made for another environment."""
     import os
 
     import orbax.checkpoint as ocp
 
     meta = read_metadata(path)
+    made_for = (meta.get("obs_shape"), meta.get("num_actions"))
+    if made_for != (list(env.obs_shape), env.num_actions):
+        raise ValueError(
+            f"feature model {path!r} reads observations {made_for[0]} with {made_for[1]} "
+            f"actions; allowed a model of this environment's {list(env.obs_shape)} and "
+            f"{env.num_actions}"
+        )
     try:
-        net = model(meta["dim"], tuple(meta["hidden"]))
+        net = model(meta["dim"], tuple(meta["hidden"]), env)
         shapes = jax.eval_shape(
             lambda: jax.vmap(net.init, in_axes=(0, None))(
                 jax.random.split(jax.random.key(0), meta["num_seeds"]),
-                jnp.zeros(DEFAULT_INPUTS.obs_shape),
+                jnp.zeros(env.obs_shape),
             )
         )
         checkpointer = ocp.StandardCheckpointer()

@@ -1,10 +1,11 @@
 """The learned-features pipeline of paper Fig. 5B, as three resumable stages in one directory.
 
 1. `phi_model/`: phi_tilde of dimension c, trained by multitask regression
-   (`feature_learning.train`) for every seed, with its reward-regression
-   error on the held-out task w3; or none, when `phi_learning.model` names a model
-   trained elsewhere (a `phi_features` job's, `run_features`: several c trained together
-   on one stream of data, each what its own job would train);
+   (`feature_learning.train`) on the tasks `phi_learning.train_tasks` for every seed, with
+   its reward-regression error on the held-out task `phi_learning.heldout_w`; or none,
+   when `phi_learning.model` names a model trained elsewhere (a `phi_features` job's,
+   `run_features`: several c trained together on one stream of data, each what its own
+   job would train);
 2. `sf/`: an SF run (agent "sf") of the policies eye(c) over phi_tilde, 40-step
    episodes; it leaves `sf/library/` (its evaluation curve is GPI on the first
    policy's w, scored on the task's reward: a sanity signal, not a result);
@@ -24,7 +25,7 @@ import numpy as np
 
 from sfagents import config as config_lib
 from sfagents import feature_learning, metrics, parallel, runtime, train
-from sfagents.envs.scavenger import Scavenger
+from sfagents.envs import base
 
 
 def model_path(c, workdir: str) -> str:
@@ -95,6 +96,7 @@ def model_settings(c, dim: int) -> dict:
         "seeds": list(range(c.seed, c.seed + c.num_seeds)),
         "iterations": p.iterations,
         "fill_iterations": p.fill_iterations,
+        "train_tasks": [list(w) for w in p.train_tasks],
         **{name: p[name] for name in REGRESSION_FIELDS},
     }
 
@@ -113,8 +115,8 @@ REGRESSION_FIELDS = {
 def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
     """The models of dimensions `dims`, trained together (`feature_learning.train_together`:
     one data stream, each model what it would be alone) for `c.num_seeds` seeds, each saved
-    at its path with its held-out error on w3; a path that already holds a model is kept.
-    Returns each model's metadata."""
+    at its path with its held-out error on `phi_learning.heldout_w`; a path that already holds
+    a model is kept. Returns each model's metadata."""
     done = [os.path.exists(os.path.join(p, "metadata.json")) for p in paths]
     todo = tuple(d for d, ok in zip(dims, done, strict=True) if not ok)
     if todo:
@@ -122,18 +124,22 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
             hidden=tuple(c.network.hidden),
             iterations=c.phi_learning.iterations,
             fill_iterations=c.phi_learning.fill_iterations,
+            tasks=tuple(tuple(float(x) for x in w) for w in c.phi_learning.train_tasks),
             **{field: c.phi_learning[name] for name, field in REGRESSION_FIELDS.items()},
         )
+        env = config_lib.environment(c)[0].with_episode_length(s.episode_length)
         # Seeds sharded over the devices like a training run's (the regression is compute-bound).
         mesh = parallel.seed_mesh(c.num_seeds, c.num_devices)
         per_seed = parallel.per_seed(mesh)
         seeds = parallel.put(np.arange(c.seed, c.seed + c.num_seeds, dtype=np.uint32), per_seed)
         regress = jax.jit(
-            jax.vmap(lambda seed: feature_learning.train_together(jax.random.key(seed), s, todo)),
+            jax.vmap(
+                lambda seed: feature_learning.train_together(jax.random.key(seed), s, todo, env)
+            ),
             out_shardings=per_seed,
         )
-        env = Scavenger(episode_length=s.episode_length)
-        heldout = [_heldout(feature_learning.model(dim, s.hidden), env) for dim in todo]
+        w = tuple(c.phi_learning.heldout_w)
+        heldout = [_heldout(feature_learning.model(dim, s.hidden, env), env, w) for dim in todo]
         shapes = jax.eval_shape(regress, seeds)  # with its out_shardings
         runtime.side_by_side(
             [(regress, (seeds,))]
@@ -144,21 +150,22 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
             errors = h(params, seeds)
             info = {
                 "final_train_loss": metrics.mean_sem(np.asarray(losses)[:, -1]),
-                "heldout_w3_mse": metrics.mean_sem(np.asarray(errors["mse"])),
-                "heldout_w3_unexplained": metrics.mean_sem(np.asarray(errors["unexplained"])),
+                "heldout_w": list(w),
+                "heldout_mse": metrics.mean_sem(np.asarray(errors["mse"])),
+                "heldout_unexplained": metrics.mean_sem(np.asarray(errors["unexplained"])),
                 **model_settings(c, dim),
             }
             path = paths[dims.index(dim)]
-            feature_learning.save_model(path, params, dim, s.hidden, info)
+            feature_learning.save_model(path, params, dim, s.hidden, env, info)
     return [feature_learning.read_metadata(p) for p in paths]
 
 
-def _heldout(net, env: Scavenger):
-    """The held-out w3 regression error of a model, per seed (seeds vmapped)."""
+def _heldout(net, env: base.Environment, w: tuple):
+    """The held-out regression error of a model on task `w`, per seed (seeds vmapped)."""
 
     def heldout_error(params, seed):
         key = jax.random.fold_in(jax.random.key(seed), 1)
-        return feature_learning.heldout_regression_error(net, params, key, (1.0, -1.0), env)
+        return feature_learning.heldout_regression_error(net, params, key, w, env)
 
     return jax.jit(jax.vmap(heldout_error))
 

@@ -18,6 +18,7 @@ import pytest
 from flax import struct
 from launcher import environment
 
+from sfagents import feature_learning
 from sfagents.envs import gymnax_adapter, wrappers
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -156,3 +157,42 @@ def test_gymnax_adapter_runs_in_the_wrappers_and_resets_where_episodes_end():
     np.testing.assert_array_equal(out.obs_tp1[0], [0, 0, 0, 1])
     np.testing.assert_array_equal(vec.obs[0], [1, 0, 0, 0])
     np.testing.assert_array_equal(vec.env.t, [0, 3])
+
+
+def test_features_are_learned_on_the_walkthrough_corridor(tmp_path):
+    """Feature learning (paper Exp. 10) reads nothing of Scavenger: on the doc's corridor,
+    which terminates and has no `observe`, phi_tilde learns to predict where an object is
+    collected well enough that a held-out task's reward is a linear function of it, and
+    the saved model is refused by an environment with other observations."""
+    namespace: dict = {}
+    exec(compile(doc_blocks()[0]["my_corridor.py"], "my_corridor.py", "exec"), namespace)
+    env = namespace["make_env"](length=5)
+    s = feature_learning.Settings(
+        dim=2,
+        hidden=(32, 32),
+        learning_rate=1e-2,
+        iterations=150,
+        fill_iterations=30,
+        episode_length=12,
+        min_size=100,
+        tasks=((1.0, 0.0), (0.0, 1.0), (1.0, 1.0)),
+    )
+    key = jax.random.key(0)
+    params, _, losses = jax.jit(feature_learning.train, static_argnums=(1, 2))(key, s, env)
+    losses = np.asarray(losses)
+    assert np.isfinite(losses[-1]) and losses[-1] < 1e-3 * np.nanmax(losses)
+    net = feature_learning.model(s.dim, s.hidden, env)
+    heldout = feature_learning.heldout_regression_error(net, params, key, (1.0, -1.0), env, 50)
+    assert float(heldout["unexplained"]) < 1e-2  # seeds 0-3: about 2e-6
+
+    path = str(tmp_path / "phi")
+    stacked = jax.tree.map(lambda x: x[None], params)
+    feature_learning.save_model(path, stacked, s.dim, s.hidden, env)
+    model = feature_learning.load_model(path, env)
+    obs, state = env.reset(key, env.default_params())
+    np.testing.assert_allclose(
+        model(params, obs[None], jnp.zeros(1, jnp.int32)),
+        feature_learning.phi_tilde(net, params, obs[None], jnp.zeros(1, jnp.int32), s.dim),
+    )
+    with pytest.raises(ValueError, match="reads observations \\[5\\] with 2 actions"):
+        feature_learning.load_model(path, namespace["make_env"](length=7))

@@ -8,6 +8,7 @@ problem with known features (principal angles between column spaces).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -28,6 +29,8 @@ TINY = fl.Settings(dim=2, iterations=12, fill_iterations=8, min_size=200)
 # The reference data stream (100-step episodes, 10 per iteration), shared to compile once.
 DATA_ENV = Scavenger(episode_length=TINY.episode_length)
 _collect = jax.jit(fl.collect, static_argnums=(1, 2))
+TRAIN_TASKS = fl.unit_tasks(fl.PAPER_TASKS)
+_add = functools.partial(fl.add, inputs=DATA_ENV.inputs())
 
 
 def _np_sigmoid(x):
@@ -61,12 +64,12 @@ def _tree_max_abs_diff(a, b) -> float:
 def test_train_tasks_are_the_four_paper_tasks_at_unit_norm():
     s = 1.0 / np.sqrt(2.0)
     expected = np.array([[1.0, 0.0], [0.0, 1.0], [s, s], [-s, s]])
-    np.testing.assert_allclose(fl.TRAIN_TASKS, expected, atol=1e-7)
-    np.testing.assert_allclose(np.linalg.norm(fl.TRAIN_TASKS, axis=1), 1.0, atol=1e-7)
+    np.testing.assert_allclose(TRAIN_TASKS, expected, atol=1e-7)
+    np.testing.assert_allclose(np.linalg.norm(TRAIN_TASKS, axis=1), 1.0, atol=1e-7)
     # w3 = [1, -1] is held out: no training task is [1, -1] at any positive scale (note that
     # w4 = [-1, 1] is its negative, so w3's reward is still linear in the training rewards)
     held_out = np.array([1.0, -1.0]) / np.sqrt(2.0)
-    assert (fl.TRAIN_TASKS @ held_out).max() < 1.0 - 1e-3
+    assert (TRAIN_TASKS @ held_out).max() < 1.0 - 1e-3
 
 
 # --------------------------------------------------------------------------
@@ -77,11 +80,11 @@ def test_train_tasks_are_the_four_paper_tasks_at_unit_norm():
 @pytest.mark.parametrize("dim", [2, 3])
 def test_phi_tilde_is_sigmoid_of_the_mlp_row_of_the_action(dim):
     rng = np.random.default_rng(0)
-    net = fl.model(dim)
+    net = fl.model(dim, TINY.hidden, DATA_ENV)
     params = net.init(jax.random.key(dim), jnp.zeros(OBS_SHAPE))
     obs = _random_obs(rng, 16)
     action = rng.integers(0, A, 16).astype(np.int32)
-    got = np.asarray(fl.phi_tilde(net, params, jnp.asarray(obs), jnp.asarray(action)))
+    got = np.asarray(fl.phi_tilde(net, params, jnp.asarray(obs), jnp.asarray(action), dim))
     assert got.shape == (16, dim)
     assert (got > 0).all() and (got < 1).all()
 
@@ -90,17 +93,17 @@ def test_phi_tilde_is_sigmoid_of_the_mlp_row_of_the_action(dim):
     expected = _np_sigmoid(raw.reshape(16, A, dim)[np.arange(16), action])
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
 
-    jitted = jax.jit(lambda p, o, a: fl.phi_tilde(net, p, o, a))(params, obs, action)
+    jitted = jax.jit(lambda p, o, a: fl.phi_tilde(net, p, o, a, dim))(params, obs, action)
     np.testing.assert_allclose(jitted, expected, rtol=1e-5, atol=1e-6)
-    vmapped = jax.vmap(lambda o, a: fl.phi_tilde(net, params, o, a))(obs, action)
+    vmapped = jax.vmap(lambda o, a: fl.phi_tilde(net, params, o, a, dim))(obs, action)
     assert vmapped.shape == (16, dim)
     np.testing.assert_allclose(vmapped, expected, rtol=1e-5, atol=1e-6)
     # and vmapped over parameter sets (seeds)
     params2 = net.init(jax.random.key(100), jnp.zeros(OBS_SHAPE))
     stacked = jax.tree.map(lambda x, y: jnp.stack([x, y]), params, params2)
-    both = jax.vmap(lambda p: fl.phi_tilde(net, p, obs, action))(stacked)
+    both = jax.vmap(lambda p: fl.phi_tilde(net, p, obs, action, dim))(stacked)
     np.testing.assert_allclose(both[0], expected, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(both[1], fl.phi_tilde(net, params2, obs, action), atol=1e-6)
+    np.testing.assert_allclose(both[1], fl.phi_tilde(net, params2, obs, action, dim), atol=1e-6)
 
 
 # --------------------------------------------------------------------------
@@ -202,7 +205,7 @@ def _batch(rng, n, picked):
 def test_add_writes_the_kept_transitions_contiguously_in_order():
     rng = np.random.default_rng(1)
     capacity = 64
-    add = jax.jit(fl.add)
+    add = jax.jit(_add)
     buffer = _empty_buffer(capacity)
     expected_obs, expected_action, expected_phi = [], [], []
     for i in range(3):
@@ -232,7 +235,7 @@ def test_add_writes_the_kept_transitions_contiguously_in_order():
 def test_add_past_capacity_drops_the_extra_and_keeps_earlier_content():
     rng = np.random.default_rng(2)
     capacity = 6
-    add = jax.jit(fl.add)
+    add = jax.jit(_add)
     all_picked = np.ones(4, bool)  # every transition has a pickup: all 4 kept
     first = _batch(rng, 4, all_picked)
     second = _batch(rng, 4, all_picked)
@@ -257,7 +260,7 @@ def test_add_past_capacity_drops_the_extra_and_keeps_earlier_content():
 def test_add_with_no_pickups_adds_nothing():
     rng = np.random.default_rng(3)
     buffer = _empty_buffer(8)
-    buffer = fl.add(buffer, jax.random.key(0), *_batch(rng, 5, np.zeros(5, bool)))
+    buffer = _add(buffer, jax.random.key(0), *_batch(rng, 5, np.zeros(5, bool)))
     assert int(buffer.size) == 0
     np.testing.assert_array_equal(buffer.obs, 0)
 
@@ -278,12 +281,12 @@ def _synthetic(rng, n):
 
 def _regression_batch(rng, n):
     obs, action, phi = _synthetic(rng, n)
-    return obs, action, phi @ fl.TRAIN_TASKS.T
+    return obs, action, phi @ TRAIN_TASKS.T
 
 
 def test_multitask_step_loss_is_the_mean_squared_error_over_batch_and_tasks():
     rng = np.random.default_rng(4)
-    net = fl.model(3)
+    net = fl.model(3, TINY.hidden, DATA_ENV)
     learner = fl.init_learner(net, jax.random.key(0), OBS_SHAPE, 3, 4, 3e-3)
     np.testing.assert_array_equal(learner.head, np.zeros((3, 4)))  # W starts at zero
     head = rng.standard_normal((3, 4)).astype(np.float32)
@@ -305,7 +308,7 @@ def test_multitask_step_loss_is_the_mean_squared_error_over_batch_and_tasks():
 
 def test_multitask_step_leaves_unit_columns_and_a_zero_column_zero():
     rng = np.random.default_rng(5)
-    net = fl.model(2)
+    net = fl.model(2, TINY.hidden, DATA_ENV)
     learner = fl.init_learner(net, jax.random.key(1), OBS_SHAPE, 2, 4, 3e-3)
     obs, action, targets = _regression_batch(rng, 64)
     targets = targets.copy()
@@ -325,7 +328,7 @@ def test_multitask_step_decreases_the_loss_on_a_fixed_batch():
     """128 samples of the learnable rule phi_k(s, a) = obs[a + 1, 0, k]; lr 1e-2 (3e-3 also gets
     there, after a longer plateau) for 600 steps."""
     rng = np.random.default_rng(6)
-    net = fl.model(2)
+    net = fl.model(2, TINY.hidden, DATA_ENV)
     learner = fl.init_learner(net, jax.random.key(2), OBS_SHAPE, 2, 4, 1e-2)
     obs, action, targets = _regression_batch(rng, 128)
 
@@ -363,12 +366,12 @@ def test_learned_features_span_the_true_features_on_held_out_data():
     n_train, n_test, steps, lr = 16384, 2048, 3000, 3e-3
     obs, action, phi_true = _synthetic(rng, n_train + n_test)
     assert np.linalg.matrix_rank(phi_true[n_train:]) == 2
-    rewards = phi_true @ fl.TRAIN_TASKS.T
+    rewards = phi_true @ TRAIN_TASKS.T
     test_obs, test_action, test_phi = obs[n_train:], action[n_train:], phi_true[n_train:]
 
-    net = fl.model(2)
+    net = fl.model(2, TINY.hidden, DATA_ENV)
     learner = fl.init_learner(net, jax.random.key(0), OBS_SHAPE, 2, 4, lr)
-    untrained = fl.phi_tilde(net, learner.params, test_obs, test_action)
+    untrained = fl.phi_tilde(net, learner.params, test_obs, test_action, 2)
     untrained_angle = _max_principal_angle_deg(untrained, test_phi)
 
     train_obs, train_action = jnp.asarray(obs[:n_train]), jnp.asarray(action[:n_train])
@@ -385,7 +388,7 @@ def test_learned_features_span_the_true_features_on_held_out_data():
         return jax.lax.scan(body, learner, jax.random.split(key, steps))
 
     learner, losses = run(learner, jax.random.key(1))
-    learned = np.asarray(fl.phi_tilde(net, learner.params, test_obs, test_action))
+    learned = np.asarray(fl.phi_tilde(net, learner.params, test_obs, test_action, 2))
     angle = _max_principal_angle_deg(learned, test_phi)
 
     assert untrained_angle > 45.0, untrained_angle
@@ -444,21 +447,43 @@ def test_collect_returns_random_policy_transitions_consistent_with_the_environme
     np.testing.assert_array_equal(objects, expected)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Unobserved(Scavenger):
+    """Scavenger without `observe`: its data are the observations the steps return."""
+
+    observe = None
+
+
+def test_collect_without_observe_keeps_the_observations_the_steps_return(collected):
+    """The two ways to the same data: observations drawn after the loop from the stored
+    states (Scavenger has `observe`) or kept as the loop's steps return them (any env)."""
+    env = _Unobserved(episode_length=DATA_ENV.episode_length)
+    data = _collect(jax.random.key(0), env, TINY.episodes_per_iteration)
+    for a, b in zip(collected, data, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 # --------------------------------------------------------------------------
 # 9. train (the whole protocol).
 # --------------------------------------------------------------------------
 
 
 @functools.cache
+def _jitted_train():
+    return jax.jit(fl.train, static_argnums=(1, 2))
+
+
 def _jit_train():
-    return jax.jit(fl.train, static_argnums=1)
+    return lambda key, s: _jitted_train()(key, s, DATA_ENV)
 
 
 @pytest.fixture(scope="module")
 def tiny_runs():
     keys = jax.random.split(jax.random.key(11), 2)
     separate = [_jit_train()(k, TINY) for k in keys]
-    vmapped = jax.jit(jax.vmap(fl.train, in_axes=(0, None)), static_argnums=1)(keys, TINY)
+    vmapped = jax.jit(jax.vmap(fl.train, in_axes=(0, None, None)), static_argnums=(1, 2))(
+        keys, TINY, DATA_ENV
+    )
     return keys, separate, vmapped
 
 
@@ -510,7 +535,7 @@ def test_train_never_ready_leaves_the_learner_untrained():
     params, head, losses = _jit_train()(jax.random.key(5), s)
     assert np.isnan(np.asarray(losses)).all()
     np.testing.assert_array_equal(head, 0.0)  # W still at its zero initialisation
-    fresh = fl.model(s.dim).init(jax.random.key(0), jnp.zeros(OBS_SHAPE))
+    fresh = fl.model(s.dim, TINY.hidden, DATA_ENV).init(jax.random.key(0), jnp.zeros(OBS_SHAPE))
     assert jax.tree.structure(params) == jax.tree.structure(fresh)
 
 
@@ -531,7 +556,7 @@ def test_train_together_gives_each_dimension_what_train_gives_alone():
     """One data stream for c = 2 and 3 (what a phi_features job runs): each model, head and
     loss curve equals `train` of that c alone, bit for bit."""
     key, s = jax.random.key(3), TINY._replace(iterations=14, fill_iterations=8)
-    together = jax.jit(fl.train_together, static_argnums=(1, 2))(key, s, (2, 3))
+    together = jax.jit(fl.train_together, static_argnums=(1, 2, 3))(key, s, (2, 3), DATA_ENV)
     for dim, out in zip((2, 3), together, strict=True):
         alone = _jit_train()(key, s._replace(dim=dim))
         assert np.asarray(out[1]).shape == (dim, 4)
@@ -549,7 +574,7 @@ def _oracle_params(dim, scale=40.0):
     """Hand-built MLP weights with phi_tilde(s, a)[k] = sigmoid(scale * (ahead_k - 1/2)), where
     ahead_k is obs's type-k channel at the cell the action moves to: phi_tilde ~ phi to 2e-9.
     Features k >= 2 (if dim > 2) have logit 0: the constant 1/2."""
-    net = fl.model(dim)
+    net = fl.model(dim, TINY.hidden, DATA_ENV)
     params = net.init(jax.random.key(0), jnp.zeros(OBS_SHAPE))
     k0 = np.zeros((ARENA * ARENA * CHANNELS, 64), np.float32)
     k1 = np.zeros((64, 128), np.float32)
@@ -580,7 +605,7 @@ HELDOUT_ENV = Scavenger(episode_length=50)
 @functools.cache
 def _heldout(dim):
     """heldout_regression_error under jit, for 40 episodes of 50 steps (compiled once per dim)."""
-    net = fl.model(dim)
+    net = fl.model(dim, TINY.hidden, DATA_ENV)
     run = jax.jit(lambda p, k, w: fl.heldout_regression_error(net, p, k, w, HELDOUT_ENV, 40))
     return lambda params, key, w: run(params, key, jnp.asarray(w, jnp.float32))
 
@@ -589,7 +614,7 @@ def test_oracle_params_reproduce_phi(collected):
     """Sanity check of the hand-built network against collected data."""
     obs, action, phi = collected
     net, params = _oracle_params(3)
-    features = np.asarray(fl.phi_tilde(net, params, obs, action))
+    features = np.asarray(fl.phi_tilde(net, params, obs, action, 3))
     np.testing.assert_allclose(features[:, :2], phi, atol=1e-6)
     np.testing.assert_allclose(features[:, 2], 0.5, atol=1e-7)
 
@@ -609,7 +634,8 @@ def test_heldout_regression_error_is_zero_for_features_that_reproduce_phi(w):
 def test_heldout_regression_error_of_a_constant_feature_is_the_variance():
     """phi_tilde = 1/2 everywhere (c = 1, all weights zero): the best fit is the mean reward,
     so the unexplained fraction is 1 (up to the tiny ridge)."""
-    params = jax.tree.map(jnp.zeros_like, fl.model(1).init(jax.random.key(0), jnp.zeros(OBS_SHAPE)))
+    net = fl.model(1, TINY.hidden, DATA_ENV)
+    params = jax.tree.map(jnp.zeros_like, net.init(jax.random.key(0), jnp.zeros(OBS_SHAPE)))
     out = _heldout(1)(params, jax.random.key(3), (1.0, -1.0))
     assert out["w_tilde"].shape == (1,)
     np.testing.assert_allclose(out["unexplained"], 1.0, atol=1e-3)
@@ -629,7 +655,7 @@ def test_heldout_regression_error_is_finite_for_collinear_features():
 
 
 def test_heldout_regression_error_of_a_random_model_is_finite_and_in_range():
-    params = fl.model(3).init(jax.random.key(4), jnp.zeros(OBS_SHAPE))
+    params = fl.model(3, TINY.hidden, DATA_ENV).init(jax.random.key(4), jnp.zeros(OBS_SHAPE))
     out = _heldout(3)(params, jax.random.key(5), (1.0, -1.0))
     assert out["w_tilde"].shape == (3,)
     assert np.isfinite(float(out["mse"])) and np.isfinite(np.asarray(out["w_tilde"])).all()

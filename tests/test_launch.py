@@ -399,6 +399,11 @@ BAD_INPUT = [
         ["phi_learning.dims", "(2, 2)"],
     ),
     (
+        "phi_features_task_of_another_dimension",
+        [f"--config={ROOT}/configs/phi_features.py", "--config.phi_learning.heldout_w=(1.0,)"],
+        ["phi_learning.heldout_w", "(1.0,)", "2 finite numbers"],
+    ),
+    (
         "phi_learning_missing_model",
         [f"--config={ROOT}/configs/phi_learning.py", "--config.phi_learning.model=nowhere"],
         ["phi_learning.model", "nowhere", "not found"],

@@ -10,6 +10,7 @@ from compiles import Compiles
 
 from configs import phi_learning as phi_config
 from sfagents import config, feature_learning, library, parallel, phi_learning
+from sfagents.envs.scavenger import Scavenger
 
 
 def tiny(dim=3):
@@ -42,13 +43,13 @@ def test_stage_configs_validate_and_follow_the_spec(tmp_path):
 def test_pipeline_runs_and_resumes(tmp_path):
     c = tiny(3)
     results = phi_learning.run(c, str(tmp_path), progress=False)
-    model = feature_learning.load_model(str(tmp_path / "phi_model"))
+    model = feature_learning.load_model(str(tmp_path / "phi_model"), Scavenger())
     assert model.dim == 3
     lib = library.load(str(tmp_path / "sf" / "library"))
     assert lib.num_features == 3 and lib.feature.startswith("phi_tilde:")
     np.testing.assert_array_equal(lib.policies, np.eye(3))
     assert np.isfinite(results["regress_w"]["final_eval"]["mean"])
-    assert np.isfinite(results["phi_model"]["heldout_w3_mse"]["mean"])
+    assert np.isfinite(results["phi_model"]["heldout_mse"]["mean"])
     rows = [
         json.loads(x) for x in (tmp_path / "regress_w" / "metrics.jsonl").read_text().splitlines()
     ]
@@ -71,7 +72,7 @@ def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
             info = phi_learning.train_features(c, str(tmp_path / str(devices)))
         assert compiles.names.count("jit(<lambda>)") == 1, compiles.names  # the regression
         assert compiles.names.count("jit(heldout_error)") == 1, compiles.names
-        model = feature_learning.load_model(str(tmp_path / str(devices) / "phi_model"))
+        model = feature_learning.load_model(str(tmp_path / str(devices) / "phi_model"), Scavenger())
         out[devices] = (info, model.params)
     (info_1, params_1), (info_2, params_2) = out[1], out[2]
     # Another device count sums the minibatch (128 examples) in another order: a float32
@@ -88,7 +89,7 @@ def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
     kernel = max(jax.tree.leaves(params_1), key=np.size)
     assert not np.allclose(kernel[0], kernel[1])  # the seeds are different networks
     assert np.isfinite(info_1["final_train_loss"]["mean"])  # it trained
-    for key in ("final_train_loss", "heldout_w3_mse"):
+    for key in ("final_train_loss", "heldout_mse"):
         np.testing.assert_allclose(info_1[key]["mean"], info_2[key]["mean"], rtol=1e-4)
 
 
@@ -132,7 +133,7 @@ def test_feature_regression_sharded_has_no_collective():
     s = feature_learning.Settings(dim=2, iterations=4, fill_iterations=2)
     seeds = parallel.put(np.arange(2, dtype=np.uint32), parallel.per_seed(parallel.seed_mesh(2, 2)))
     compiled = (
-        jax.jit(jax.vmap(lambda seed: feature_learning.train(jax.random.key(seed), s)))
+        jax.jit(jax.vmap(lambda seed: feature_learning.train(jax.random.key(seed), s, Scavenger())))
         .lower(seeds)
         .compile()
     )

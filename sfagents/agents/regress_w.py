@@ -45,7 +45,7 @@ def build(s) -> Agent:
     """Task inference over the SF library `regress_w.library`, on the true phi or on a
     learned phi_tilde (`regress_w.features`)."""
     o = s.options
-    model = feature_learning.load_model(o.features) if o.features else None
+    model = feature_learning.load_model(o.features, s.env) if o.features else None
     dim = model.dim if model else s.env.num_features
     member = library.single_network(o.library, "regress_w.library", dim)
     return make(

@@ -53,7 +53,7 @@ def build(s) -> Agent:
     (`sf.features`). GPI is evaluated on env.w when it has the features' dimension, else
     on the first policy's w."""
     o = s.options
-    features = feature_learning.load_model(o.features) if o.features else None
+    features = feature_learning.load_model(o.features, s.env) if o.features else None
     w = s.w or tuple(np.asarray(s.env_params.w).tolist())
     eval_w = w if len(w) == len(o.policies[0]) else o.policies[0]
     return make(

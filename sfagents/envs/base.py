@@ -73,6 +73,13 @@ class Environment:
         `episode_length` steps (module docstring); False by default.
       step_uses_key: False when `step` ignores its key (the batch then shares one
         instead of splitting a key per member); True by default.
+      obs_dtype: a dtype that holds every value of an observation exactly, in which
+        buffers may store observations (Scavenger's 0/1 images: uint8); float32 by default.
+      max_feature_steps: the most steps of one episode whose phi is nonzero, a bound that
+        sizes buffers of such steps (feature learning); `episode_length` by default.
+
+    Optional: `observe(state) -> obs`, the observation of a state, lets batched code draw
+    the observations of many stored states in one pass (feature learning's data).
     """
 
     episode_length: int
@@ -81,6 +88,11 @@ class Environment:
     obs_shape: tuple[int, ...]
     fixed_horizon: bool = False
     step_uses_key: bool = True
+    obs_dtype = jnp.float32
+
+    @property
+    def max_feature_steps(self) -> int:
+        return self.episode_length
 
     def default_params(self) -> EnvParams:
         """The params of the default task: w = ones [D]."""

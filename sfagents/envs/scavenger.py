@@ -71,6 +71,7 @@ class Scavenger(base.Environment):
 
     num_actions = NUM_ACTIONS
     fixed_horizon = True  # nothing terminates; every episode lasts episode_length steps
+    obs_dtype = jnp.uint8  # the images are 0/1
 
     def __post_init__(self):
         for field in ("episode_length", "num_objects", "num_types"):
@@ -101,6 +102,11 @@ class Scavenger(base.Environment):
     @property
     def num_features(self) -> int:
         return self.num_types
+
+    @property
+    def max_feature_steps(self) -> int:
+        """Without respawns an episode collects at most its `num_objects` objects."""
+        return self.episode_length if self.respawn else min(self.num_objects, self.episode_length)
 
     @property
     def num_channels(self) -> int:

@@ -69,9 +69,7 @@ def collect(runs: str) -> dict:
     label = lambda c: "true_phi" if c is None else f"learned_phi_{c}"
     out = {name: curve_points(d, "episodes", 30) for name, d in _curves(runs, label).items()}
     out["heldout_w3_mse"] = {
-        f"learned_phi_{c}": read_results(os.path.join(runs, f"phi_{c}"))["phi_model"][
-            "heldout_w3_mse"
-        ]
+        f"learned_phi_{c}": read_results(os.path.join(runs, f"phi_{c}"))["phi_model"]["heldout_mse"]
         for c in learned_dims(runs)
     }
     return out
