@@ -2,11 +2,11 @@
 compiled without LLVM's optimisations, and the launchers' runtime.
 
 XLA reads its flags when JAX initialises its backend, so they are set here, before any
-test module imports jax. In-process tests are mostly compilation, which LLVM at -O0
-shortens; the programs (XLA's HLO and its passes) are the same, and every equality the
-tests assert holds in both builds. The launchers' subprocesses (tests/launcher.py) run at
-XLA's default level, as a user runs them, and so does the test of the -O0 build itself
-(tests/test_train.py).
+test module imports jax. Tests are mostly compilation, which LLVM at -O0 shortens; the
+programs (XLA's HLO and its passes) are the same, and every equality the tests assert
+holds in both builds. The launchers' subprocesses (tests/launcher.py) inherit the flags;
+the test of the -O0 build itself (tests/test_train.py) compiles its reference at LLVM's
+-O3 explicitly.
 """
 
 import os

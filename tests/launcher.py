@@ -7,16 +7,16 @@ import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# conftest.py's flag for in-process tests; the launchers run without it.
+# conftest.py's flag: LLVM at -O0, in the tests and in the launchers they start.
 UNOPTIMISED = "--xla_backend_optimization_level=0"
 
 
 def environment(cpu_devices: int | None = None) -> dict:
-    """This process's environment with the repository on the path and XLA's default
-    optimisation (conftest.py's -O0 removed); `cpu_devices` replaces the CPU device count
-    that conftest.py puts in XLA_FLAGS."""
+    """This process's environment (conftest.py's XLA_FLAGS and compilation cache) with the
+    repository on the path; `cpu_devices` replaces the CPU device count that conftest.py
+    puts in XLA_FLAGS."""
     env = dict(os.environ, PYTHONPATH=ROOT)
-    flags = [f for f in env.get("XLA_FLAGS", "").split() if f != UNOPTIMISED]
+    flags = env.get("XLA_FLAGS", "").split()
     if cpu_devices is not None:
         flags = [f for f in flags if "device_count" not in f]
         flags.append(f"--xla_force_host_platform_device_count={cpu_devices}")

@@ -28,7 +28,7 @@ ARGS = (
     "--progress=false",
 )
 MEMBERS = ("learning_rate=0.0003", "learning_rate=0.001")
-PEER_TIMEOUT = 20
+PEER_TIMEOUT = 10
 TIMEOUT = 240
 
 

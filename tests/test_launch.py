@@ -257,13 +257,30 @@ def test_run_writes_config_metrics_checkpoints_and_results(reference):
     assert json.loads(reference.result.stdout) == results
 
 
-# -- 2. resume after SIGKILL ----------------------------------------------------------------
+# -- 2. stopped by SIGINT, SIGTERM, killed by SIGKILL: each time resumed ---------------------
 
 
-def test_resume_after_sigkill_repeats_the_uninterrupted_run(env, reference, tmp_path):
+def test_a_run_stopped_by_signals_and_killed_resumes_to_the_uninterrupted_run(
+    env, reference, tmp_path
+):
+    """One run through every way to stop it, resumed after each: SIGINT and SIGTERM write a
+    checkpoint where they stop and exit 128 + signum; SIGKILL leaves the last periodic
+    checkpoint. The run that finishes equals the uninterrupted one."""
     workdir, logs = tmp_path / "run", tmp_path / "logs"
+    done = 0
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        proc = start(env, workdir, logs)
+        wait_for_rows(proc, workdir, done + 1, logs)
+        proc.send_signal(signum)
+        rc, _, stderr = finish(proc, logs)
+        assert rc == 128 + signum, stderr[-4000:]
+        assert f"stopped by signal {int(signum)}" in stderr
+        done = len(read_rows(workdir))
+        assert done < NUM_EVALS and not (workdir / "results.json").exists()
+        assert done in steps(workdir), "no checkpoint at the point where the run stopped"
+
     proc = start(env, workdir, logs)
-    wait_for_rows(proc, workdir, 3, logs)
+    wait_for_rows(proc, workdir, done + 2, logs)
     proc.send_signal(signal.SIGKILL)
     assert proc.wait(timeout=TIMEOUT) == -signal.SIGKILL
     assert not (workdir / "results.json").exists()
@@ -273,27 +290,7 @@ def test_resume_after_sigkill_repeats_the_uninterrupted_run(env, reference, tmp_
     assert_same_run(workdir, reference)
 
 
-# -- 3. SIGTERM and SIGINT ------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_signal_checkpoints_exits_128_plus_signum_and_resumes(env, reference, tmp_path, signum):
-    workdir, logs = tmp_path / "run", tmp_path / "logs"
-    proc = start(env, workdir, logs)
-    wait_for_rows(proc, workdir, 1, logs)
-    proc.send_signal(signum)
-    rc, _, stderr = finish(proc, logs)
-    assert rc == 128 + signum, stderr[-4000:]
-    assert f"stopped by signal {int(signum)}" in stderr
-    done = len(read_rows(workdir))
-    assert done < NUM_EVALS and not (workdir / "results.json").exists()
-    assert done in steps(workdir), "no checkpoint at the point where the run stopped"
-    if signum == signal.SIGTERM:  # a resume from SIGINT's checkpoint is the same code
-        ok(launch(env, workdir))
-        assert_same_run(workdir, reference)
-
-
-# -- 4. a finished run ----------------------------------------------------------------------
+# -- 3. a finished run ----------------------------------------------------------------------
 
 
 def test_finished_run_prints_results_without_training(env, reference, tmp_path):
@@ -311,7 +308,7 @@ def test_finished_run_prints_results_without_training(env, reference, tmp_path):
     assert sorted(str(p.relative_to(workdir)) for p in workdir.rglob("*")) == listing
 
 
-# -- 5. a different config ------------------------------------------------------------------
+# -- 4. a different config ------------------------------------------------------------------
 
 
 def test_different_config_is_refused_then_restart_starts_over(env, reference, tmp_path):
@@ -345,7 +342,7 @@ def test_different_config_is_refused_then_restart_starts_over(env, reference, tm
     assert read_results(workdir)["final_eval_return"] == rows[-1]["eval_return"]
 
 
-# -- 6. a corrupt latest checkpoint ---------------------------------------------------------
+# -- 5. a corrupt latest checkpoint ---------------------------------------------------------
 
 
 def test_corrupt_latest_checkpoint_falls_back_to_the_previous_one(env, reference, tmp_path):
@@ -362,7 +359,7 @@ def test_corrupt_latest_checkpoint_falls_back_to_the_previous_one(env, reference
     assert_same_run(workdir, reference)
 
 
-# -- 7. bad command lines -------------------------------------------------------------------
+# -- 6. bad command lines -------------------------------------------------------------------
 
 # (id, arguments, strings the one line must contain); a case gives its own --config or none.
 # No case gets COMMON, so that each bad value is the only one for its field.
@@ -466,7 +463,7 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(bad_input_runs, name
     assert sorted(str(p.relative_to(cwd)) for p in cwd.rglob("*")) == []
 
 
-# -- 8. seeds -------------------------------------------------------------------------------
+# -- 7. seeds -------------------------------------------------------------------------------
 
 
 def test_different_seeds_give_different_runs(reference, single_seed):

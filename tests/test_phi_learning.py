@@ -40,24 +40,6 @@ def test_stage_configs_validate_and_follow_the_spec(tmp_path):
     assert r.learner.learning_rate == 3e-2 and r.eval_every_episodes == 1
 
 
-def test_pipeline_runs_and_resumes(tmp_path):
-    c = tiny(3)
-    results = phi_learning.run(c, str(tmp_path), progress=False)
-    model = feature_learning.load_model(str(tmp_path / "phi_model"), Scavenger())
-    assert model.dim == 3
-    lib = library.load(str(tmp_path / "sf" / "library"))
-    assert lib.num_features == 3 and lib.feature.startswith("phi_tilde:")
-    np.testing.assert_array_equal(lib.policies, np.eye(3))
-    assert np.isfinite(results["regress_w"]["final_eval"]["mean"])
-    assert np.isfinite(results["phi_model"]["heldout_mse"]["mean"])
-    rows = [
-        json.loads(x) for x in (tmp_path / "regress_w" / "metrics.jsonl").read_text().splitlines()
-    ]
-    assert len(rows) == 2 and "w_hat_2" in rows[-1]
-    again = phi_learning.run(c, str(tmp_path), progress=False)  # every stage is done: reused
-    assert again["regress_w"] == results["regress_w"]
-
-
 def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
     """Stage 1 shards its seeds over the devices like a training run; the features and
     their held-out error are the same as on one device (float32 rounding aside). The
@@ -93,10 +75,11 @@ def test_features_sharded_over_two_devices_equal_one_device(tmp_path):
         np.testing.assert_allclose(info_1[key]["mean"], info_2[key]["mean"], rtol=1e-4)
 
 
-def test_a_job_given_a_trained_model_uses_it(tmp_path):
+def test_a_job_given_a_trained_model_uses_it_and_the_pipeline_resumes(tmp_path):
     """`phi_learning.model` (a phi_features job's model): stage 1 trains nothing, and the
     SF stage learns over that model; a model the job's config does not describe (another
-    dimension, other seeds, other iterations) is refused."""
+    dimension, other seeds, other iterations) is refused. The pipeline then runs to its end
+    and, run again, reuses every stage."""
     c = tiny(2)
     c.phi_learning.dims = (2, 3)
     trained = phi_learning.run_features(c, str(tmp_path / "features"))
@@ -125,6 +108,22 @@ def test_a_job_given_a_trained_model_uses_it(tmp_path):
     other.phi_learning.iterations += 1
     with pytest.raises(ValueError, match=f"iterations {other.phi_learning.iterations} \\(it has"):
         phi_learning.train_features(other, str(tmp_path / "job"))
+
+    # The whole pipeline over the c = 3 model: the SFs of eye(3) over phi_tilde, then w
+    # regressed on it; a second run finds every stage done.
+    c3 = tiny(3)
+    c3.phi_learning.model = str(tmp_path / "features" / "phi_3")
+    results = phi_learning.run(c3, str(tmp_path / "job3"), progress=False)
+    assert results["phi_model"] == trained["phi_3"]
+    lib = library.load(str(tmp_path / "job3" / "sf" / "library"))
+    assert lib.num_features == 3 and lib.feature == f"phi_tilde:{c3.phi_learning.model}"
+    np.testing.assert_array_equal(lib.policies, np.eye(3))
+    assert np.isfinite(results["regress_w"]["final_eval"]["mean"])
+    assert np.isfinite(results["phi_model"]["heldout_mse"]["mean"])
+    metrics = (tmp_path / "job3" / "regress_w" / "metrics.jsonl").read_text().splitlines()
+    assert len(metrics) == 2 and "w_hat_2" in json.loads(metrics[-1])
+    again = phi_learning.run(c3, str(tmp_path / "job3"), progress=False)
+    assert again["regress_w"] == results["regress_w"]
 
 
 def test_feature_regression_sharded_has_no_collective():

@@ -17,6 +17,7 @@ from sfagents import metrics
 from sfagents.reproduce import FIGURES, common, scheduler
 from sfagents.reproduce.plan import SCALES, Job, ReproduceError, plan
 from sfagents.reproduce.report import collect, draw, report
+from sfagents.runtime import placement
 
 
 def _reproduce(*args, timeout=600):
@@ -154,20 +155,22 @@ def test_plan_gives_each_run_its_scales_xla_flags():
 
 def test_runs_side_by_side_keep_their_ops_on_one_thread():
     job = Job("gpi_6a", "gpi_eval.py", xla_flags="--xla_backend_optimization_level=0")
-    one_thread = scheduler.SIDE_BY_SIDE_XLA_FLAGS
-    assert scheduler.job_flags("--a", job, 1) == "--a --xla_backend_optimization_level=0"
-    both = scheduler.job_flags("", job, 2).split()
+    one_thread = placement.SIDE_BY_SIDE_XLA_FLAGS
+    assert placement.xla_flags("--a", job.xla_flags, parallel=1) == (
+        "--a --xla_backend_optimization_level=0"
+    )
+    both = placement.xla_flags("", job.xla_flags, parallel=2).split()
     assert both == ["--xla_backend_optimization_level=0", one_thread]
-    assert scheduler.job_flags("", Job("x", "y.py"), 1) == ""
+    assert placement.xla_flags("", Job("x", "y.py").xla_flags, parallel=1) == ""
 
 
 def test_runs_side_by_side_get_their_own_share_of_the_cores():
-    assert scheduler.run_cores([0, 1], set(), 1) == ()  # one at a time: every core
-    assert scheduler.run_cores([0, 1], set(), 2) == (0,)
-    assert scheduler.run_cores([0, 1], {0}, 2) == (1,)
-    assert scheduler.run_cores([0, 1, 2, 3], {0, 1}, 2) == (2, 3)
-    assert scheduler.run_cores([0, 1], set(), 3) == ()  # more runs than cores
-    assert scheduler.run_cores([0, 1], {0, 1}, 2) == ()  # nothing free: share them all
+    assert placement.run_cores([0, 1], set(), 1) == ()  # one at a time: every core
+    assert placement.run_cores([0, 1], set(), 2) == (0,)
+    assert placement.run_cores([0, 1], {0}, 2) == (1,)
+    assert placement.run_cores([0, 1, 2, 3], {0, 1}, 2) == (2, 3)
+    assert placement.run_cores([0, 1], set(), 3) == ()  # more runs than cores
+    assert placement.run_cores([0, 1], {0, 1}, 2) == ()  # nothing free: share them all
 
 
 def test_a_run_is_a_subprocess_with_its_environment_cores_and_log(tmp_path):

@@ -5,10 +5,8 @@ root, its output appended to its log. A job whose run directory has `results.jso
 finished and reused; any other resumes from its checkpoints, so rerunning after a stop
 (Ctrl-C, a crash) picks up where it left off.
 
-Runs side by side each get their own share of the cores (`run_cores`) and keep their
-operations on one thread (`SIDE_BY_SIDE_XLA_FLAGS`): otherwise XLA's CPU client spreads
-each run's matmuls over every core and the runs fight over all of them. The numbers stay
-the same (BENCHMARKS.md has the times).
+Runs side by side each get their own share of the cores and keep their operations on one
+thread (`sfagents.runtime.placement`).
 """
 
 from __future__ import annotations
@@ -19,28 +17,11 @@ import sys
 import time
 
 from sfagents.reproduce.plan import REPO, Job, ReproduceError
-
-SIDE_BY_SIDE_XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false"
+from sfagents.runtime import placement
 
 
 def finished(runs: str, job: Job) -> bool:
     return os.path.exists(os.path.join(runs, job.name, "results.json"))
-
-
-def run_cores(cores: list[int], busy: set[int], parallel: int) -> tuple[int, ...]:
-    """The cores a run starting now gets when `parallel` runs go side by side: an equal
-    share of `cores` that no running run holds (`busy`). One run at a time, or more runs
-    than cores: () (every core)."""
-    share = len(cores) // parallel if parallel > 1 else 0
-    free = [c for c in cores if c not in busy]
-    return tuple(free[:share]) if share and len(free) >= share else ()
-
-
-def job_flags(base: str, job: Job, parallel: int) -> str:
-    """A job's XLA_FLAGS: `base` (the caller's), the job's own, and, when `parallel` runs go
-    side by side, `SIDE_BY_SIDE_XLA_FLAGS`."""
-    side = SIDE_BY_SIDE_XLA_FLAGS if parallel > 1 else ""
-    return " ".join(f for f in (base, job.xla_flags, side) if f)
 
 
 def start(
@@ -50,7 +31,6 @@ def start(
     the CPU cores `cpus` (every core when empty). Its command line, then its stdout and
     stderr, are appended to `log`; its stdin is empty."""
     command = [sys.executable, "-m", module, *argv]
-    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None  # in the child
     with open(log, "a") as f:
         f.write(" ".join(command) + "\n")
         f.flush()
@@ -61,7 +41,7 @@ def start(
             stdin=subprocess.DEVNULL,
             stdout=f,
             stderr=subprocess.STDOUT,
-            preexec_fn=pin,
+            preexec_fn=placement.pin(cpus),
         )
 
 
@@ -75,8 +55,9 @@ def run_jobs(
 ) -> dict[str, dict]:
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
-    Each is `python -m launch.main ... --cpu_devices=devices` (`start`: XLA_FLAGS from
-    `job_flags`, on the cores of `run_cores`), its output in `logs/<name>.log`. A job that
+    Each is `python -m launch.main ... --cpu_devices=devices` (`start`: the caller's
+    XLA_FLAGS, the job's own and the side-by-side ones, on the cores of
+    `placement.run_cores`), its output in `logs/<name>.log`. A job that
     fails stops new starts; the running ones finish, then `ReproduceError` names the
     failed job and its log. Stopped (KeyboardInterrupt, which the caller raises on
     SIGTERM too), it sends the running ones SIGTERM so that they checkpoint, and waits for
@@ -97,10 +78,12 @@ def run_jobs(
                 pending.remove(job)
                 log = os.path.join(logs, f"{job.name}.log")
                 argv = [*job.argv(runs), "--progress=false", f"--cpu_devices={devices}"]
-                flags = job_flags(env.get("XLA_FLAGS", ""), job, parallel)
+                flags = placement.xla_flags(
+                    env.get("XLA_FLAGS", ""), job.xla_flags, parallel=parallel
+                )
                 job_env = {**env, "XLA_FLAGS": flags} if flags else env
                 busy = {c for _, _, cpus in running.values() for c in cpus}
-                cpus = run_cores(sorted(os.sched_getaffinity(0)), busy, parallel)
+                cpus = placement.run_cores(sorted(os.sched_getaffinity(0)), busy, parallel)
                 running[job.name] = (start(argv, job_env, log, cpus), time.time(), cpus)
                 echo(f"started {job.name}")
             if failed and not running:

@@ -14,6 +14,9 @@ and launch/sweep.py through it; bench scripts that time work in their own proces
   the runtime the first does nothing (each program compiles when it is first called) and
   the second is `jax.jit`.
 
+`placement` is for launchers that start several runs side by side (the reproduction's
+scheduler): each run's share of the cores and its XLA threading.
+
 Importing this package imports no JAX, so that a launcher can set JAX's environment
 before JAX reads it.
 """
