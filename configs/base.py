@@ -39,7 +39,10 @@ def get_config() -> ml_collections.ConfigDict:
     c.omega = ml_collections.ConfigDict()
     c.omega.library = "runs/sf_12/library"  # agent "omega": the SF library GPI executes with
     c.omega.hold_steps = 1  # primitive steps a chosen w is held (1: the reference)
-    c.omega.until_pickup = False  # also end the held w when an object is collected
+    c.omega.until_pickup = False  # also end the held w on a pickup it rewards (w . phi > 0)
+    # W = {-1, 0, 1}^D: 0 or 3^D - 1 without the zero vector (the reference's 8 for D = 2),
+    # 3^D with it (the paper's 9)
+    c.omega.vectors = 0
 
     c.regress_w = ml_collections.ConfigDict()
     c.regress_w.library = "runs/sf_12/library"  # agent "regress_w": the SF library for GPI

@@ -94,6 +94,9 @@ def test_preferences_order_and_eight_q_outputs(library_params):
     assert three.shape == (26, 3) and not np.any(np.all(three == 0, axis=1))
     assert len({tuple(w) for w in three}) == 26 and set(np.unique(three)) == {-1.0, 0.0, 1.0}
 
+    nine = omega.preferences(2, with_zero=True)  # the paper's W: the same order, [0, 0] 5th
+    np.testing.assert_array_equal(nine, expected[:4] + [[0, 0]] + expected[4:])
+
     agent = make_agent(library_params)
     params = agent.init_params(jax.random.key(0), 0)
     shapes = jax.tree.map(lambda x: x.shape, params["q"])["params"]
@@ -214,46 +217,67 @@ def test_hold_steps_one_chooses_afresh_every_step(library_params):
 # -- 4. the option variant: until a pickup --------------------------------------------------
 
 
-def test_until_pickup_a_pickup_ends_the_option_for_that_env_only(library_params):
-    E = 4
+def test_until_pickup_a_pickup_the_held_w_rewards_ends_the_option_for_that_env_only(
+    library_params,
+):
+    """Every env collects an object of type 1, phi = [0, 1]; the option ends where the held
+    w rewards it (w . phi > 0): w = [1, 1] does, [1, -1] and [1, 0] do not, and a w of
+    [0, 1] that collects nothing (phi = 0) goes on too."""
+    W = omega.PREFERENCES.tolist()
+    held = jnp.array([W.index([1, 1]), W.index([1, -1]), W.index([1, 0]), W.index([0, 1])])
+    phi = jnp.array([[0.0, 1.0], [0.0, 1.0], [0.0, 1.0], [0.0, 0.0]])
+    for until_pickup in (True, False):
+        agent = make_agent(library_params, hold_steps=50, until_pickup=until_pickup)
+        state = omega.OptionState(choice=held, steps_left=jnp.full(4, 49, jnp.int32))
+        state = agent.observe(state, phi)
+        want = [0, 49, 49, 49] if until_pickup else [49, 49, 49, 49]
+        np.testing.assert_array_equal(state.steps_left, want)
+        np.testing.assert_array_equal(state.choice, held)
+
+
+def test_until_pickup_a_w_without_a_positive_entry_is_held_for_one_step(library_params):
+    """Fresh choices over 64 envs: each w with a positive entry is held for hold_steps,
+    each other ([-1, -1], [-1, 0], [0, -1]) ends after its first step, and only with
+    until_pickup; then those envs choose afresh while the others hold."""
+    E = 64
     obs = observations(11, E)
-    phi = jnp.zeros((E, 2)).at[1, 1].set(1.0)  # env 1 collects an object of type 1
-    results = {}
     for until_pickup in (True, False):
         agent = make_agent(library_params, hold_steps=50, until_pickup=until_pickup)
         params = agent.init_params(jax.random.key(4), 0)
         act = jax.jit(agent.act)
         state = agent.init_extra(jax.random.key(0), E)
-        _, state, first = act(params, state, obs, jax.random.key(20), 1.0)
-        first = np.asarray(first.choice)
-        np.testing.assert_array_equal(state.steps_left, 49)
-        state = agent.observe(state, phi)
-        # A key whose fresh draw for env 1 differs from its held choice.
-        key = next(
-            jax.random.fold_in(jax.random.key(21), i)
-            for i in range(100)
-            if fresh_random_choices(jax.random.fold_in(jax.random.key(21), i), E)[1] != first[1]
-        )
-        _, state, record = act(params, state, obs, key, 1.0)
-        results[until_pickup] = (first, np.asarray(record.choice), fresh_random_choices(key, E))
-        assert not np.asarray(record.ends).any()
-        left = [48, 49, 48, 48] if until_pickup else [48, 48, 48, 48]
-        np.testing.assert_array_equal(state.steps_left, left)
-    first, second, fresh = results[True]
-    np.testing.assert_array_equal(second[[0, 2, 3]], first[[0, 2, 3]])
-    assert second[1] == fresh[1] != first[1]
-    first, second, _ = results[False]
-    np.testing.assert_array_equal(second, first)  # without until_pickup the hold goes on
+        _, state, record = act(params, state, obs, jax.random.key(20), 1.0)
+        choice = np.asarray(record.choice)
+        positive = (omega.PREFERENCES[choice] > 0).any(axis=1)
+        assert positive.any() and not positive.all()  # both kinds drawn
+        one_step = ~positive & until_pickup
+        np.testing.assert_array_equal(state.steps_left, np.where(one_step, 0, 49))
+        np.testing.assert_array_equal(record.ends, one_step)
+        _, state, second = act(params, state, obs, jax.random.key(21), 1.0)
+        fresh = fresh_random_choices(jax.random.key(21), E)
+        np.testing.assert_array_equal(second.choice, np.where(one_step, fresh, choice))
 
 
 def hand_batch(q_params):
-    """Four transitions: (phi != 0, ends False), (phi 0, ends False), (phi != 0, ends True),
-    (phi 0, ends True); continuing rows choose argmin_w Q(s', w), so U differs from max."""
+    """Four transitions: (a pickup the held w rewards, ends False), (a pickup it does not
+    reward, ends False), (phi != 0, ends True), (phi 0, ends True); the first two choose the
+    argmin of Q(s', w) among the w of their kind, so U differs from max."""
     obs_tm1, obs_t = observations(31, 4), observations(32, 4)
     q_t = np_q(q_params, obs_t)
-    choice = np.array([q_t[0].argmin(), q_t[1].argmin(), 2, 5], np.int32)
+    W = omega.PREFERENCES
+    rewards_type_0 = np.flatnonzero(W[:, 0] > 0)  # w . [1, 0] > 0
+    ignores_type_1 = np.flatnonzero(W[:, 1] <= 0)  # w . [0, 1] <= 0
+    choice = np.array(
+        [
+            rewards_type_0[q_t[0, rewards_type_0].argmin()],
+            ignores_type_1[q_t[1, ignores_type_1].argmin()],
+            2,
+            5,
+        ],
+        np.int32,
+    )
     assert (q_t.max(-1) - q_t[np.arange(4), choice] > 1e-3).all()
-    phi = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [0.0, 0.0]], np.float32)
+    phi = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.0, 0.0]], np.float32)
     ends = np.array([False, False, True, True])
     batch = Transition(
         obs_tm1=obs_tm1,
@@ -274,7 +298,7 @@ def hand_loss(batch, choice, q_tm1, q_t, option_ends):
     return 0.5 * np.sum(td**2)
 
 
-def test_until_pickup_loss_ends_the_option_on_a_pickup(library_params):
+def test_until_pickup_loss_ends_the_option_on_a_pickup_the_held_w_rewards(library_params):
     for until_pickup in (True, False):
         agent = make_agent(library_params, hold_steps=50, until_pickup=until_pickup)
         params = agent.init_params(jax.random.key(6), 0)
@@ -504,6 +528,35 @@ def test_missing_library_is_refused(tmp_path):
         f"--workdir={tmp_path / 'out'}",
     )
     assert_one_line_exit_2(out, tmp_path / "out", "not found", "nowhere")
+
+
+@pytest.mark.parametrize(
+    ("vectors", "with_zero"), [(0, False), (8, False), (9, True), (7, None), (True, None)]
+)
+def test_omega_vectors_are_the_references_eight_or_the_papers_nine(vectors, with_zero):
+    c = omega_config.get_config("quick")
+    c.omega.vectors = vectors
+    if with_zero is None:
+        with pytest.raises(
+            config.ConfigError, match=rf"omega.vectors={vectors!r} is invalid.*8.*9"
+        ):
+            omega.validate(c, Scavenger())
+    else:
+        assert omega.validate(c, Scavenger()).with_zero is with_zero
+
+
+def test_omega_over_nine_vectors_has_nine_choices_and_the_zero_one_acts_by_gpi_on_zero(
+    library_params,
+):
+    agent = omega.make(INPUTS, library_params, POLICIES, LIB_HIDDEN, with_zero=True)
+    params = agent.init_params(jax.random.key(0), 0)
+    assert params["q"]["params"]["Dense_2"]["kernel"].shape[-1] == 9
+    state = omega.OptionState(choice=jnp.full(3, 4), steps_left=jnp.ones(3, jnp.int32))
+    obs = observations(5, 3)
+    action, _, record = agent.act(params, state, obs, jax.random.key(1), 0.0)
+    np.testing.assert_array_equal(record.choice, 4)
+    # w = 0 scores every action 0: GPI's argmax takes the first action
+    np.testing.assert_array_equal(action, 0)
 
 
 class _Precompiled(Exception):

@@ -2,10 +2,13 @@
 actions are preference vectors w, executed by GPI over a loaded SF library.
 
 omega has the baseline's network and hyperparameters with one output per w in
-W = {-1, 0, 1}^D without 0 (8 for Scavenger's D = 2), in the order of `preferences(D)`. The
-chosen w drives GPI, a = argmax_a max_p psi_p(s, a) . w (paper Exp. 8), for
-`hold_steps` primitive steps (1, the reference), or, with `until_pickup`,
-until an object is collected (at most `hold_steps` steps).
+W = {-1, 0, 1}^D, in the order of `preferences(D)`: without the zero vector (8 for
+Scavenger's D = 2, the reference's, `omega.vectors` 0 or 3^D - 1) or with it (9, the
+paper's set, `omega.vectors` 3^D). The chosen w drives GPI,
+a = argmax_a max_p psi_p(s, a) . w (paper Exp. 8), for `hold_steps` primitive steps
+(1, the reference). With `until_pickup` (the reference's variant) it is held until a
+pickup that w rewards, w . phi > 0, and at most `hold_steps` steps; a w without a
+positive entry rewards no pickup and is held for one step.
 
 Learning is intra-option Q-learning on every primitive step: the target is
 r + gamma * U(s', w) with U = Q(s', w) while the option w goes on and
@@ -27,7 +30,7 @@ import numpy as np
 
 from sfagents import gpi, learner, library, metrics, networks
 from sfagents.agents.dqn import discounts, epsilon_greedy
-from sfagents.checks import get_int
+from sfagents.checks import check, get, get_int
 from sfagents.types import Agent, Inputs, PyTree, Transition
 
 FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
@@ -35,16 +38,32 @@ FIXED_W = ((1.0, 1.0), (1.0, 0.0), (1.0, -1.0))  # Fig. 7's GPI baselines
 
 class Options(NamedTuple):
     """`config.omega`: library, the SF library GPI executes with; hold_steps, primitive
-    steps a chosen w is held; until_pickup, whether a pickup also ends it."""
+    steps a chosen w is held; until_pickup, whether a pickup that w rewards also ends it;
+    with_zero, whether W has the zero vector (`omega.vectors`)."""
 
     library: str
     hold_steps: int
     until_pickup: bool
+    with_zero: bool
 
 
 def validate(c, env) -> Options:
+    d = env.num_features
+    vectors = get(c, "omega.vectors")
+    check(
+        "omega.vectors",
+        vectors,
+        isinstance(vectors, int)
+        and not isinstance(vectors, bool)
+        and vectors in (0, 3**d - 1, 3**d),
+        f"0 or {3**d - 1} ({{-1, 0, 1}}^{d} without the zero vector, the reference's) or "
+        f"{3**d} (with it, the paper's)",
+    )
     return Options(
-        str(c.omega.library), get_int(c, "omega.hold_steps", 1), bool(c.omega.until_pickup)
+        str(c.omega.library),
+        get_int(c, "omega.hold_steps", 1),
+        bool(c.omega.until_pickup),
+        vectors == 3**d,
     )
 
 
@@ -59,6 +78,7 @@ def build(s) -> Agent:
         member.info["hidden"],
         hold_steps=o.hold_steps,
         until_pickup=o.until_pickup,
+        with_zero=o.with_zero,
         hidden=s.hidden,
         gamma=s.discount,
         num_actions=s.env.num_actions,
@@ -95,10 +115,11 @@ def export(s, params: PyTree, workdir: str) -> None:
     metrics.write_json(os.path.join(workdir, "fixed_w.json"), out)
 
 
-def preferences(num_features: int) -> np.ndarray:
-    """W = {-1, 0, 1}^D without the zero vector, in lexicographic order: float32 [3^D - 1, D]."""
+def preferences(num_features: int, with_zero: bool = False) -> np.ndarray:
+    """W = {-1, 0, 1}^D in lexicographic order, without the zero vector (float32
+    [3^D - 1, D]) or with it ([3^D, D])."""
     grid = itertools.product((-1.0, 0.0, 1.0), repeat=num_features)
-    return np.array([w for w in grid if any(w)], np.float32)
+    return np.array([w for w in grid if with_zero or any(w)], np.float32)
 
 
 PREFERENCES = preferences(2)  # Scavenger's eight
@@ -125,6 +146,7 @@ def make(
     library_hidden,
     hold_steps: int = 1,
     until_pickup: bool = False,
+    with_zero: bool = False,
     hidden=(64, 128),
     gamma: float = 0.9,
     num_actions: int = 4,
@@ -135,7 +157,7 @@ def make(
 
     Seed s of the run executes with the library's seed s mod S_lib.
     """
-    W = jnp.asarray(preferences(np.shape(library_policies)[1]))
+    W = jnp.asarray(preferences(np.shape(library_policies)[1], with_zero))
     policies = np.asarray(library_policies, np.float32)
     sf_net = networks.SFNetwork(
         inputs,
@@ -161,19 +183,29 @@ def make(
         """GPI under the held w: the primitive actions [E]."""
         return gpi.gpi_action(sf_net.apply(params[learner.FROZEN], obs), W[choice])
 
+    def hold_for(choice):
+        """Steps the option w = W[choice] lasts at most: [E]."""
+        if not until_pickup:
+            return jnp.full(choice.shape, hold_steps)
+        return jnp.where(jnp.any(W[choice] > 0, axis=-1), hold_steps, 1)
+
+    def rewarded(choice, phi):
+        """Whether the transition is a pickup the held w rewards, w . phi > 0: bool [E]."""
+        return jnp.sum(W[choice] * phi, axis=-1) > 0
+
     def act(params, state, obs, key, epsilon):
         fresh = epsilon_greedy(key, q_net.apply(params["q"], obs), epsilon)
         new = state.steps_left <= 0
         choice = jnp.where(new, fresh, state.choice)
-        steps_left = jnp.where(new, hold_steps, state.steps_left) - 1
+        steps_left = jnp.where(new, hold_for(choice), state.steps_left) - 1
         state = OptionState(choice=choice, steps_left=steps_left)
         return execute(params, choice, obs), state, OptionRecord(choice, steps_left <= 0)
 
     def observe(state, phi):
         if not until_pickup:
             return state
-        collected = jnp.any(phi != 0, axis=-1)
-        return state._replace(steps_left=jnp.where(collected, 0, state.steps_left))
+        ended = rewarded(state.choice, phi)
+        return state._replace(steps_left=jnp.where(ended, 0, state.steps_left))
 
     def act_greedy(params, state, obs):
         action, state, _ = act(params, state, obs, jax.random.key(0), 0.0)
@@ -183,7 +215,7 @@ def make(
         record = batch.extra
         ends = record.ends
         if until_pickup:
-            ends = ends | jnp.any(batch.phi_t != 0, axis=-1)
+            ends = ends | rewarded(record.choice, batch.phi_t)
         q_tm1 = q_net.apply(params["q"], batch.obs_tm1)
         q_t = jax.lax.stop_gradient(q_net.apply(target_params["q"], batch.obs_t))
         u_t = jnp.where(
