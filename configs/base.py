@@ -48,6 +48,9 @@ def get_config() -> ml_collections.ConfigDict:
     c.regress_w.library = "runs/sf_12/library"  # agent "regress_w": the SF library for GPI
     c.regress_w.estimator = "online"  # "online" (Adam) or "closed_form" (ridge least squares)
     c.regress_w.features = ""  # "" for the true phi, else a phi_learning run's model directory
+    # the data's behaviour: "gpi_random_w" (GPI under a fresh w ~ U[-1, 1]^D each step, the
+    # reference's) or "random" (uniform primitive actions, the paper's)
+    c.regress_w.behaviour = "gpi_random_w"
 
     c.phi_learning = ml_collections.ConfigDict()
     c.phi_learning.dim = 2  # job "phi_learning": c, the learned feature dimension

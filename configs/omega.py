@@ -8,8 +8,9 @@ with the SF library of Pi12 on the "more abundant" task; 20,000 episodes of 50 s
 `library=PATH` picks another library (default runs/sf_12/library); `hold=K`
 holds each chosen w for K steps, `hold=until_pickup` until it collects an
 object that w rewards (w . phi > 0; at most 50 steps, and one step for a w that rewards
-no type). `--config.omega.vectors=9` adds the paper's [0, 0] to the eight. The run also evaluates GPI with the fixed
-w in {[1, 1], [1, 0], [1, -1]} on the same task (`fixed_w.json`).
+no type). `--config.omega.vectors=9` adds the paper's [0, 0] to the eight. The run
+also evaluates GPI with the fixed w in {[1, 1], [1, 0], [1, -1]} on the same task
+(`fixed_w.json`).
 """
 
 from configs import base

@@ -82,7 +82,7 @@ def test_estimators_vmap_over_seeds():
     np.testing.assert_allclose(jax.vmap(ti.solve)(stats), [[0.5, 2.0]] * 3, atol=1e-5)
 
 
-def _regress_agent(estimator):
+def _regress_agent(estimator, behaviour="gpi_random_w"):
     from sfagents import networks
     from sfagents.agents import regress_w
     from sfagents.envs.scavenger import Scavenger
@@ -91,7 +91,7 @@ def _regress_agent(estimator):
     net = networks.SFNetwork(inputs, 2, 4, 2)
     keys = jax.random.split(jax.random.key(0), 2)
     params = jax.vmap(net.init, in_axes=(0, None))(keys, jnp.zeros((11, 11, 4)))
-    agent = regress_w.make(inputs, params, [[1, 0], [0, 1]], (64, 128), estimator)
+    agent = regress_w.make(inputs, params, [[1, 0], [0, 1]], (64, 128), estimator, behaviour)
     return agent, net, params
 
 
@@ -139,3 +139,18 @@ def test_regress_w_agent_behaviour_is_gpi_under_a_fresh_uniform_w_per_env():
     w = jax.random.uniform(key, (64, 2), minval=-1.0, maxval=1.0)
     psi = net.apply(jax.tree.map(lambda x: x[0], lib_params), obs)
     np.testing.assert_array_equal(action, gpi.gpi_action(psi, w))
+
+
+def test_regress_w_agent_random_behaviour_draws_uniform_primitive_actions():
+    """`behaviour="random"` (the paper's data): the action is uniform over the four,
+    whatever the SFs say, and the estimate is learned and evaluated as before."""
+    agent, _, _ = _regress_agent("closed_form", "random")
+    params = agent.init_params(jax.random.key(1), 0)
+    obs = _batch(4000).obs_tm1
+    key = jax.random.key(9)
+    action, _, _ = jax.jit(agent.act)(params, (), obs, key, 0.1)
+    np.testing.assert_array_equal(action, jax.random.randint(key, (4000,), 0, 4))
+    counts = np.bincount(np.asarray(action), minlength=4) / 4000  # std ~0.007
+    np.testing.assert_allclose(counts, 0.25, atol=0.03)
+    with pytest.raises(ValueError, match="behaviour='gpi' is invalid"):
+        _regress_agent("online", "gpi")

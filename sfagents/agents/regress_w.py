@@ -1,9 +1,10 @@
 """Task inference as an agent (paper Fig. 5A's regressed-w curve, Fig. 5B; protocol section 2).
 
 A loaded SF library is held fixed ("frozen" params); what learns is the task
-vector w_hat, from (phi, r) pairs. Behaviour: GPI under a fresh
-w ~ Uniform[-1, 1]^D drawn for every environment at every step. Evaluation:
-GPI with the current estimate. Estimators (`task_inference.py`): "online",
+vector w_hat, from (phi, r) pairs. Behaviour (`BEHAVIOURS`): "gpi_random_w", the
+reference's, GPI under a fresh w ~ Uniform[-1, 1]^D drawn for every environment at every
+step; or "random", the paper's, a primitive action drawn uniformly. Evaluation: GPI with
+the current estimate. Estimators (`task_inference.py`): "online",
 Adam on sum (w_hat . phi - r)^2, or "closed_form", ridge least squares from
 running statistics. `features` replaces the environment's phi by a learned
 phi_tilde(s, a) (feature learning, paper Exp. 10).
@@ -23,22 +24,25 @@ from sfagents.checks import check
 from sfagents.types import Agent, Inputs, Transition
 
 ESTIMATORS = ("online", "closed_form")
+BEHAVIOURS = ("gpi_random_w", "random")
 
 
 class Options(NamedTuple):
     """`config.regress_w`: library, the SF library GPI acts with; estimator, one of
     ESTIMATORS; features, "" for the true phi or the phi_tilde model the library's SFs
-    were learned on."""
+    were learned on; behaviour, one of BEHAVIOURS (how the data are collected)."""
 
     library: str
     estimator: str
     features: str
+    behaviour: str = "gpi_random_w"
 
 
 def validate(c, env) -> Options:
-    estimator = c.regress_w.estimator
+    estimator, behaviour = c.regress_w.estimator, c.regress_w.behaviour
     check("regress_w.estimator", estimator, estimator in ESTIMATORS, "'online' or 'closed_form'")
-    return Options(str(c.regress_w.library), estimator, str(c.regress_w.features))
+    check("regress_w.behaviour", behaviour, behaviour in BEHAVIOURS, "'gpi_random_w' or 'random'")
+    return Options(str(c.regress_w.library), estimator, str(c.regress_w.features), behaviour)
 
 
 def build(s) -> Agent:
@@ -54,6 +58,7 @@ def build(s) -> Agent:
         member.policies,
         member.info["hidden"],
         estimator=o.estimator,
+        behaviour=o.behaviour,
         features=model,
         feature_params=model.params if model else None,
         num_actions=s.env.num_actions,
@@ -67,6 +72,7 @@ def make(
     library_policies,
     library_hidden,
     estimator: str = "online",
+    behaviour: str = "gpi_random_w",
     features: Callable | None = None,
     feature_params=None,
     num_actions: int = 4,
@@ -80,6 +86,8 @@ def make(
     """
     if estimator not in ESTIMATORS:
         raise ValueError(f"estimator={estimator!r} is invalid: allowed {list(ESTIMATORS)}")
+    if behaviour not in BEHAVIOURS:
+        raise ValueError(f"behaviour={behaviour!r} is invalid: allowed {list(BEHAVIOURS)}")
     policies = np.asarray(library_policies, np.float32)
     num_features = policies.shape[1]
     sf_net = networks.SFNetwork(
@@ -108,6 +116,8 @@ def make(
         return sf_net.apply(params[learner.FROZEN]["psi"], obs)
 
     def act(params, extra, obs, key, epsilon):
+        if behaviour == "random":
+            return jax.random.randint(key, (obs.shape[0],), 0, num_actions), extra, ()
         w = jax.random.uniform(key, (obs.shape[0], num_features), minval=-1.0, maxval=1.0)
         return gpi.gpi_action(psi(params, obs), w), extra, ()
 
