@@ -478,8 +478,9 @@ def test_omega_run_end_to_end(sf_library, tmp_path):
     fixed = json.loads((run / "fixed_w.json").read_text())
     assert set(fixed) == {"1,1", "1,0", "1,-1"}
     for entry in fixed.values():
-        assert set(entry) == {"mean", "sem", "n_seeds"}
-        assert entry["n_seeds"] == LIB_SEEDS and all_finite(entry)
+        assert set(entry) == {"mean", "sem", "n_seeds", "per_seed"}
+        assert entry["n_seeds"] == len(entry["per_seed"]) == LIB_SEEDS and all_finite(entry)
+        assert entry["mean"] == pytest.approx(np.mean(entry["per_seed"]))
         assert -10.0 <= entry["mean"] <= 10.0 and entry["sem"] >= 0.0
 
 

@@ -10,11 +10,12 @@ import subprocess
 import sys
 import types
 
+import numpy as np
 import pytest
 from launcher import ROOT, environment
 
 from sfagents import metrics
-from sfagents.reproduce import FIGURES, common, scheduler
+from sfagents.reproduce import FIGURES, common, scheduler, stats
 from sfagents.reproduce.plan import SCALES, Job, ReproduceError, plan
 from sfagents.reproduce.report import collect, draw, report
 from sfagents.runtime import placement
@@ -246,37 +247,88 @@ def _point(mean, sem, **x):
     return {"mean": mean, "sem": sem, "n_seeds": 10, **x}
 
 
-def _fig7(omega_final, dqn_final, omega_early=3.0, dqn_early=1.0):
+# Ten seeds' deviations from their mean, sample standard deviation 1 (so the standard
+# error of a mean is 1 / sqrt(10) = 0.32, and of a difference of two runs 0.45).
+SPREAD = np.array([-1.5, -1.0, -0.6, -0.3, -0.1, 0.1, 0.3, 0.6, 1.0, 1.5])
+SPREAD = SPREAD / SPREAD.std(ddof=1)
+
+
+def test_a_difference_interval_is_about_two_standard_errors_wide_each_side():
+    """The bootstrap of mean(a) - mean(b) over independent seeds: centred on the observed
+    difference, and within 15% of the normal interval +-1.96 se (the percentile interval
+    uses the spread with ddof 0, so it is a little narrower)."""
+    iv = stats.difference(7.0 + SPREAD, 5.0 + SPREAD[::-1])
+    assert iv.estimate == pytest.approx(2.0)
+    se = np.hypot(SPREAD.std(), SPREAD.std()) / np.sqrt(10)
+    assert iv.low == pytest.approx(2.0 - 1.96 * se, rel=0.15)
+    assert iv.high == pytest.approx(2.0 + 1.96 * se, rel=0.15)
+    assert stats.difference(7.0 + SPREAD, 5.0 + SPREAD[::-1]) == iv  # a fixed generator
+    scaled = stats.difference(7.0 + SPREAD, 5.0 + SPREAD, scale=0.7)
+    assert scaled.estimate == pytest.approx(7.0 - 3.5)
+
+
+@pytest.mark.parametrize(
+    "gap, word",
+    [(1.5, "yes"), (0.2, "not shown"), (-0.2, "not shown"), (-1.5, "**no**")],
+)
+def test_above_is_yes_or_no_only_where_the_interval_is_all_on_one_side(gap, word):
+    """Hand-made seeds whose means differ by `gap`, both sides of the line: a gap of 1.5
+    is about 3.3 standard errors of the difference, 0.2 about 0.45."""
+    text = stats.above(stats.difference(5.0 + gap + SPREAD, 5.0 + SPREAD[::-1]))
+    assert text.startswith(word + " ("), text
+    assert f"{gap:+.2f}, 95% CI [" in text
+
+
+@pytest.mark.parametrize(
+    "interval, word",
+    [((700, 600, 790), "yes"), ((780, 700, 850), "not shown"), ((900, 850, 950), "**no**")],
+)
+def test_at_most_reads_the_whole_interval(interval, word):
+    assert stats.at_most(stats.Interval(*interval), 800).startswith(word + " (")
+
+
+def test_paired_difference_is_the_mean_difference_per_seed():
+    a, b = 3.0 + SPREAD, 1.0 + SPREAD  # the same seeds, shifted by 2: no spread at all
+    assert stats.paired_difference(a, b) == pytest.approx(stats.Interval(2.0, 2.0, 2.0))
+
+
+def _fig7(omega_gap, early_gap):
+    """fig7's collected numbers for hand-made seeds: omega ends `omega_gap` above Q-learning
+    (at 7.0) and the best fixed w (at 5.0 + 2.0 = 7.0), and is `early_gap` ahead early."""
     curve = lambda early, final: (
         [  # noqa: E731
             _point(early, 0.1, episodes=e, transitions=50 * e) for e in (100, 200, 400)
         ]
-        + [_point(final["mean"], final["sem"], episodes=800, transitions=40_000)]
+        + [_point(final, 0.1, episodes=800, transitions=40_000)]
     )
+    omega, dqn = 7.0 + omega_gap + SPREAD, 7.0 + SPREAD[::-1]
+    diff = lambda a, b: stats.difference(a, b)._asdict()  # noqa: E731
     return {
         "fig7": {
-            "omega": {"final": omega_final, "curve": curve(omega_early, omega_final)},
-            "dqn": {"final": dqn_final, "curve": curve(dqn_early, dqn_final)},
-            "fixed_w": {"1,1": _point(5.0, 0.1), "1,0": _point(2.0, 0.1)},
+            "omega": {"final": _point(omega.mean(), 0.3), "curve": curve(3.0, omega.mean())},
+            "dqn": {"final": _point(7.0, 0.3), "curve": curve(1.0, 7.0)},
+            "fixed_w": {"1,1": _point(7.0, 0.3), "1,0": _point(2.0, 0.1)},
+            "omega_ahead_of_dqn_at_episode": {
+                "100": diff(3.0 + early_gap + SPREAD, 3.0 + SPREAD[::-1]),
+                "200": diff(3.0 + early_gap + SPREAD, 3.0 + SPREAD[::-1]),
+            },
+            "omega_minus_dqn_final": diff(omega, dqn),
+            "omega_minus_best_fixed_w": {"w": "1,1", **diff(omega, 7.0 + SPREAD)},
         }
     }
 
 
 @pytest.mark.parametrize(
-    "omega, dqn, early, ends_above_q",
-    [
-        (_point(8.0, 0.1), _point(7.0, 0.1), (3.0, 1.0), "yes (+1.00 ± 0.14)"),
-        (_point(7.9, 0.1), _point(8.0, 0.1), (3.0, 1.0), "**tied** (-0.10, within one"),
-        (_point(7.0, 0.1), _point(8.0, 0.1), (1.0, 3.0), "**no** (-1.00 ± 0.14)"),
-    ],
+    "omega_gap, early_gap, ends_above, faster",
+    [(1.5, 2.0, "yes", "yes"), (0.1, 2.0, "not shown", "yes"), (-1.5, -2.0, "**no**", "**no**")],
 )
-def test_fig7_verdicts_need_one_standard_error(omega, dqn, early, ends_above_q):
-    text = report(_fig7(omega, dqn, *early), [], {}, "full", "runs")
-    verdicts = text.split("Faster (ahead at 1/8 and 1/4 of the budget): ")[1].split("\n")[0]
-    assert verdicts.startswith("yes" if early[0] > early[1] else "**no**")
-    assert f"ends above Q-learning: {ends_above_q}" in verdicts
-    gap = omega["mean"] - 5.0  # the best fixed w is [1,1] at 5.0 +- 0.1
-    assert f"above the best fixed w: {'yes' if gap > 0 else '**no**'} ({gap:+.2f}" in verdicts
+def test_fig7_verdicts_hold_at_95_percent(omega_gap, early_gap, ends_above, faster):
+    text = report(_fig7(omega_gap, early_gap), [], {}, "full", "runs")
+    assert f"- ends above Q-learning: {ends_above} ({omega_gap:+.2f}, 95% CI [" in text
+    assert f"- ends above the best fixed w ([1,1], 7.00 ± 0.30): {ends_above} (" in text
+    early = text.split("- faster, ahead of Q-learning at 1/8 and 1/4 of the budget: ")[1]
+    early = early.split("\n")[0]
+    assert early.count(f": {faster} ({early_gap:+.2f}, 95% CI [") == 2, early
 
 
 def test_a_failed_run_stops_the_schedule_and_names_itself(tmp_path):
@@ -350,3 +402,44 @@ def test_tiny_reproduction_end_to_end_then_reuses_every_run(tmp_path):
     assert other.returncode == 2
     assert other.stderr.strip().count("\n") == 0
     assert "--scale=tiny" in other.stderr
+
+
+def _run(path: pathlib.Path, curve: list, final) -> None:
+    """A run directory: evaluation points `curve` [points][seeds], 100 transitions apart,
+    and a final evaluation of per-seed scores `final`."""
+    path.mkdir(parents=True)
+    rows = [
+        {"transitions": 100 * (i + 1), "episodes": i + 1, "eval_return": list(map(float, v))}
+        for i, v in enumerate(curve)
+    ]
+    metrics.write_rows(str(path / "metrics.jsonl"), rows)
+    per_seed = [float(x) for x in final]
+    metrics.write_json(
+        str(path / "results.json"),
+        {"final_eval": {**metrics.mean_sem(per_seed), "per_seed": per_seed}},
+    )
+
+
+@pytest.mark.parametrize(
+    "zero_shot, zero_shot_word, reach, reach_word",
+    [(8.0, "yes", 3, "yes"), (7.0, "not shown", 8, "not shown"), (5.0, "**no**", 12, "**no**")],
+)
+def test_fig5a_verdicts_hold_at_95_percent(tmp_path, zero_shot, zero_shot_word, reach, reach_word):
+    """Q-learning ends at 10 (so the paper's line, 70% of it, is 7); zero shot ends at
+    `zero_shot`; the regressed w reaches 95% of the zero-shot level after `reach` points
+    (100 transitions each) on every seed but one, which takes 4 more (the interval of
+    the mean is then about [reach x 100, reach x 100 + 160])."""
+    fig5a = FIGURES["5a"]
+    runs = tmp_path / "runs"
+    seeds = 10
+    _run(runs / "dqn_w3", [[10.0] * seeds], 10.0 + SPREAD)
+    _run(runs / "sf_12", [[zero_shot] * seeds], zero_shot + SPREAD[::-1])
+    first = np.full(seeds, reach)
+    first[0] += 4
+    curve = [[zero_shot if p + 1 >= f else 0.0 for f in first] for p in range(20)]
+    _run(runs / "regress_w", curve, zero_shot + SPREAD)
+    f = fig5a.collect(str(runs))
+    text = "\n".join(fig5a.section(f))
+    assert f"| more than 70% | {zero_shot_word} ({zero_shot - 7.0:+.2f}, 95% CI [" in text
+    row = [line for line in text.splitlines() if line.startswith("| the same, per seed")][0]
+    assert f"| about 800 | {reach_word} (" in row, row

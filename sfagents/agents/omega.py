@@ -109,7 +109,10 @@ def export(s, params: PyTree, workdir: str) -> None:
     run, args = fixed_w_evaluation(s)
     per_seed = np.asarray(run(*args)).mean(axis=-1)  # [S_lib, K]
     out = {
-        ",".join(f"{x:g}" for x in w): metrics.mean_sem(per_seed[:, k])
+        ",".join(f"{x:g}" for x in w): {
+            **metrics.mean_sem(per_seed[:, k]),
+            "per_seed": per_seed[:, k].tolist(),
+        }
         for k, w in enumerate(FIXED_W)
     }
     metrics.write_json(os.path.join(workdir, "fixed_w.json"), out)

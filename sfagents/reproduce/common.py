@@ -8,12 +8,12 @@ whatever else the job writes there).
 from __future__ import annotations
 
 import json
-import math
 import os
 
 import numpy as np
 
 from sfagents import figures, metrics
+from sfagents.reproduce import stats
 
 # -- numbers from run directories -----------------------------------------------------------
 
@@ -28,6 +28,17 @@ def final_score(run_dir: str) -> dict:
     """A run's final evaluation: {mean, sem, n_seeds} over seeds."""
     f = read_results(run_dir)["final_eval"]
     return {"mean": f["mean"], "sem": f["sem"], "n_seeds": f["n_seeds"]}
+
+
+def final_per_seed(run_dir: str) -> np.ndarray:
+    """A run's final evaluation, each seed's mean return: [S]."""
+    return np.asarray(read_results(run_dir)["final_eval"]["per_seed"], np.float64)
+
+
+def returns_at(run_dir: str, x: str, value: float) -> np.ndarray:
+    """Each seed's evaluation return at the curve's point nearest to `x == value`: [S]."""
+    rows = metrics.read_rows(os.path.join(run_dir, "metrics.jsonl"))
+    return np.asarray(min(rows, key=lambda r: abs(r[x] - value))["eval_return"], np.float64)
 
 
 def curve_points(run_dir: str, x: str, max_x: float | None = None) -> list[dict]:
@@ -45,18 +56,26 @@ def curve_points(run_dir: str, x: str, max_x: float | None = None) -> list[dict]
     ]
 
 
-def transitions_to_reach(run_dir: str, level: float) -> dict:
-    """Per seed, the first evaluation point's transitions at which its return reaches `level`
-    (a seed that never does counts as its last point); mean, sem, n_seeds, n_reached, and
-    the seed-mean curve's first point at `level` (`figures.transitions_to_reach`)."""
+def first_reach(run_dir: str, level: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per seed, the first evaluation point's transitions at which its return reaches
+    `level` (a seed that never does counts as its last point), and whether it does:
+    ([S], bool [S])."""
     rows = metrics.read_rows(os.path.join(run_dir, "metrics.jsonl"))
     x = np.asarray([r["transitions"] for r in rows])
     values = np.asarray([r["eval_return"] for r in rows])  # [points, S]
     reached = values >= level
-    first = np.where(reached.any(0), x[np.argmax(reached, 0)], x[-1])
+    return np.where(reached.any(0), x[np.argmax(reached, 0)], x[-1]), reached.any(0)
+
+
+def transitions_to_reach(run_dir: str, level: float) -> dict:
+    """`first_reach` over the seeds: mean, sem, n_seeds, n_reached, its 95% interval
+    (`stats.mean`), and the seed-mean curve's first point at `level`
+    (`figures.transitions_to_reach`)."""
+    first, reached = first_reach(run_dir, level)
     return {
         **metrics.mean_sem(first),
-        "n_reached": int(reached.any(0).sum()),
+        "n_reached": int(reached.sum()),
+        "interval": stats.mean(first)._asdict(),
         "seed_mean_curve": figures.transitions_to_reach(run_dir, level),
     }
 
@@ -79,11 +98,3 @@ def fmt(x: dict | None, digits: int = 2) -> str:
 def verdict(ok: bool | None) -> str:
     """Whether a measurement agrees with the paper's claim: yes, **no**, or n/a (None)."""
     return "n/a" if ok is None else ("yes" if ok else "**no**")
-
-
-def above(a: dict, b: dict) -> str:
-    """Whether a's mean is above b's, beyond one standard error of the difference."""
-    gap, se = a["mean"] - b["mean"], math.hypot(a["sem"], b["sem"])
-    if abs(gap) <= se:
-        return f"**tied** ({gap:+.2f}, within one standard error, {se:.2f})"
-    return verdict(gap > 0) + f" ({gap:+.2f} ± {se:.2f})"

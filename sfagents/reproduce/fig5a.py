@@ -17,12 +17,13 @@ from __future__ import annotations
 import os
 
 from sfagents import figures
+from sfagents.reproduce import stats
 from sfagents.reproduce.common import (
     curve_points,
+    final_per_seed,
     final_score,
     fmt,
     transitions_to_reach,
-    verdict,
 )
 from sfagents.reproduce.plan import Budget, Job, final_eval, library, sf_12, training
 
@@ -54,6 +55,7 @@ def jobs(b: Budget, runs: str) -> list[Job]:
 def collect(runs: str) -> dict:
     r = lambda name: os.path.join(runs, name)
     gpi = final_score(r("sf_12"))
+    dqn, zero_shot, regressed = (final_per_seed(r(n)) for n in ("dqn_w3", "sf_12", "regress_w"))
     return {
         "dqn_final": final_score(r("dqn_w3")),
         "gpi_true_w": gpi,
@@ -62,6 +64,12 @@ def collect(runs: str) -> dict:
         "regressed_w_transitions_to_95pct_gpi": figures.transitions_to_reach(
             r("regress_w"), 0.95 * gpi["mean"]
         ),
+        "regressed_w_transitions_to_95pct_gpi_per_seed": transitions_to_reach(
+            r("regress_w"), 0.95 * gpi["mean"]
+        ),
+        # the claims' statistics (stats.py)
+        "zero_shot_minus_70pct_dqn": stats.difference(zero_shot, dqn, 0.7)._asdict(),
+        "regressed_minus_95pct_true_w": stats.difference(regressed, zero_shot, 0.95)._asdict(),
         "dqn": curve_points(r("dqn_w3"), "transitions"),
         "regressed_w": curve_points(r("regress_w"), "transitions"),
     }
@@ -87,6 +95,8 @@ def section(f: dict) -> list[str]:
     reach = f["dqn_transitions_to_reach_gpi"]
     last = f["dqn"][-1]["transitions"] if f["dqn"] else 0
     hit = f["regressed_w_transitions_to_95pct_gpi"]
+    hit_per_seed = f["regressed_w_transitions_to_95pct_gpi_per_seed"]
+    interval = lambda key: stats.Interval(**f[key])  # noqa: E731
     return [
         "## Fig. 5A: task w3 = [1, -1]",
         "",
@@ -98,7 +108,8 @@ def section(f: dict) -> list[str]:
         "|---|---|---|---|",
         f"| Q-learning, final score | {fmt(dqn)} | | |",
         f"| GPE + GPI, true w3 (zero shot) | {fmt(gpi)} | | |",
-        f"| zero shot / Q-learning final | {frac:.0%} | more than 70% | {verdict(frac > 0.7)} |"
+        f"| zero shot / Q-learning final | {frac:.0%} | more than 70% | "
+        f"{stats.above(interval('zero_shot_minus_70pct_dqn'))}: zero shot - 0.7 x Q-learning |"
         if frac is not None
         else "| zero shot / Q-learning final | n/a | more than 70% | n/a |",
         f"| transitions for Q-learning to reach the zero-shot level (per seed) | "
@@ -108,10 +119,16 @@ def section(f: dict) -> list[str]:
         f"{reach['seed_mean_curve'] if reach['seed_mean_curve'] is not None else 'never'} "
         "| about 60,000 | |",
         f"| GPE + GPI, regressed w, final score | {fmt(reg)} | the true-w level | "
-        f"{verdict(reg['mean'] >= 0.95 * gpi['mean'])} |",
-        f"| transitions until the regressed w gives 95% of the true-w level | "
-        f"{hit if hit is not None else 'never'} | about 800 | "
-        f"{verdict(hit is not None and hit <= 800)} |",
+        f"{stats.above(interval('regressed_minus_95pct_true_w'))}: regressed - 0.95 x true |",
+        f"| transitions until the regressed w gives 95% of the true-w level, seed-mean "
+        f"curve | {hit if hit is not None else 'never'} | about 800 | |",
+        f"| the same, per seed ({hit_per_seed['n_reached']} of {hit_per_seed['n_seeds']} "
+        f"seeds reach it) | {hit_per_seed['mean']:,.0f} | about 800 | "
+        f"{stats.at_most(stats.Interval(**hit_per_seed['interval']), 800)} |",
+        "",
+        "Each verdict holds at 95% confidence: yes where the whole interval (a bootstrap "
+        "over seeds, `sfagents/reproduce/stats.py`) is on the claim's side, **no** where it "
+        "is all on the other, not shown where it straddles the line.",
         "",
         "![Fig. 5A](fig5a.png)",
         "",

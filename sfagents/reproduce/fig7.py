@@ -13,8 +13,18 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
+
 from sfagents import figures
-from sfagents.reproduce.common import above, at, curve_points, final_score, fmt, verdict
+from sfagents.reproduce import stats
+from sfagents.reproduce.common import (
+    at,
+    curve_points,
+    final_per_seed,
+    final_score,
+    fmt,
+    returns_at,
+)
 from sfagents.reproduce.plan import Budget, Job, library, sf_12, training
 
 
@@ -31,13 +41,31 @@ def collect(runs: str) -> dict:
     r = lambda name: os.path.join(runs, name)
     with open(os.path.join(r("omega"), "fixed_w.json")) as f:
         fixed = json.load(f)
+    omega, dqn = r("omega"), r("dqn_more_abundant")
+    curve = curve_points(omega, "episodes")
+    n = curve[-1]["episodes"] if curve else 0
+    best = max(fixed, key=lambda k: fixed[k]["mean"])
+    ahead = {
+        f"{e}": stats.difference(
+            returns_at(omega, "episodes", e), returns_at(dqn, "episodes", e)
+        )._asdict()
+        for e in (n // 8, n // 4)
+        if e > 0
+    }
+    omega_final = final_per_seed(omega)
     return {
-        "omega": {"final": final_score(r("omega")), "curve": curve_points(r("omega"), "episodes")},
-        "dqn": {
-            "final": final_score(r("dqn_more_abundant")),
-            "curve": curve_points(r("dqn_more_abundant"), "episodes"),
-        },
-        "fixed_w": fixed,
+        "omega": {"final": final_score(omega), "curve": curve},
+        "dqn": {"final": final_score(dqn), "curve": curve_points(dqn, "episodes")},
+        "fixed_w": {k: {n: v[n] for n in ("mean", "sem", "n_seeds")} for k, v in fixed.items()},
+        # the claims' statistics (stats.py): omega minus its baseline
+        "omega_ahead_of_dqn_at_episode": ahead,
+        "omega_minus_dqn_final": stats.difference(omega_final, final_per_seed(dqn))._asdict(),
+        "omega_minus_best_fixed_w": {
+            "w": best,
+            **stats.difference(omega_final, np.asarray(fixed[best]["per_seed"]))._asdict(),
+        }
+        if "per_seed" in fixed[best]  # fixed_w.json of an omega run before it kept them
+        else {"w": best},
     }
 
 
@@ -57,11 +85,13 @@ def section(f: dict) -> list[str]:
         po, pd = at(om["curve"], "episodes", e), at(dq["curve"], "episodes", e)
         if po and pd:
             rows.append(f"| {po['episodes']:,} | {fmt(po)} | {fmt(pd)} |")
-    early = [
-        (at(om["curve"], "episodes", e)["mean"], at(dq["curve"], "episodes", e)["mean"])
-        for e in (n // 8, n // 4)
-        if om["curve"] and dq["curve"]
+    ahead = [
+        f"episode {int(e):,}: {stats.above(stats.Interval(**d))}"
+        for e, d in f["omega_ahead_of_dqn_at_episode"].items()
     ]
+    final = stats.Interval(**f["omega_minus_dqn_final"])
+    best = f["omega_minus_best_fixed_w"]
+    fixed = stats.Interval(best["estimate"], best["low"], best["high"]) if "low" in best else None
     return [
         "## Fig. 7: the 'more abundant' task, preferences as actions",
         "",
@@ -80,10 +110,15 @@ def section(f: dict) -> list[str]:
         *[f"| GPI, fixed w = [{k}] | {fmt(v)} |" for k, v in f["fixed_w"].items()],
         "",
         "Paper (protocol 4.4): omega learns faster than Q-learning and ends above both "
-        "baselines. Faster (ahead at 1/8 and 1/4 of the budget): "
-        f"{verdict(all(o > d for o, d in early) if early else None)}; ends above "
-        f"Q-learning: {above(om['final'], dq['final'])}; above the best fixed w: "
-        f"{above(om['final'], best_fixed)}.",
+        "baselines. Each verdict is omega's score minus the baseline's with its 95% "
+        "interval over seeds (`sfagents/reproduce/stats.py`): yes where the whole interval "
+        "is above 0, **no** where it is all at or below, not shown where it straddles 0.",
+        "",
+        "- faster, ahead of Q-learning at 1/8 and 1/4 of the budget: "
+        + ("; ".join(ahead) if ahead else "n/a"),
+        f"- ends above Q-learning: {stats.above(final)}",
+        f"- ends above the best fixed w ([{best['w']}], {fmt(best_fixed)}): "
+        + (stats.above(fixed) if fixed else "n/a (its run kept no per-seed scores)"),
         "",
         "![Fig. 7](fig7.png)",
         "",
