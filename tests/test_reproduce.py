@@ -112,7 +112,7 @@ def test_full_scale_keeps_the_spec_budgets():
     jobs = {j.name: j for j in plan("full")}
     for job in jobs.values():
         assert not any(o.startswith("train.num_episodes=") for o in job.overrides) or (
-            job.name == "regress_w"
+            job.name.startswith("regress_w")
         ), job.name
         if job.config.startswith(("dqn", "sf_library", "omega", "regress", "phi")):
             assert "num_seeds=10" in job.overrides, job.name
@@ -437,9 +437,12 @@ def test_fig5a_verdicts_hold_at_95_percent(tmp_path, zero_shot, zero_shot_word, 
     first = np.full(seeds, reach)
     first[0] += 4
     curve = [[zero_shot if p + 1 >= f else 0.0 for f in first] for p in range(20)]
-    _run(runs / "regress_w", curve, zero_shot + SPREAD)
+    _run(runs / "regress_w_random", curve, zero_shot + SPREAD)  # the paper's protocol
+    never = [[0.0] * seeds] * 20  # the others' numbers must not reach the verdicts
+    for name in ("regress_w", "regress_w_closed_form", "regress_w_random_closed_form"):
+        _run(runs / name, never, 0.0 * SPREAD)
     f = fig5a.collect(str(runs))
     text = "\n".join(fig5a.section(f))
     assert f"| more than 70% | {zero_shot_word} ({zero_shot - 7.0:+.2f}, 95% CI [" in text
-    row = [line for line in text.splitlines() if line.startswith("| the same, per seed")][0]
+    row = [line for line in text.splitlines() if "until it gives 95%" in line][0]
     assert f"| about 800 | {reach_word} (" in row, row
