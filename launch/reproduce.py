@@ -10,7 +10,8 @@ writes DIR/REPORT.md, DIR/results.json and the figures' PNGs beside them.
 cores / jobs). The default is one run per core at the small scales, which are
 compile-bound (compilation is single-threaded, so two runs side by side, each
 held to its own core, keep both cores busy), and one run at a time on every core at `full`, which is
-compute-bound. `--figures` picks some of the figures (default: all of them). Which
+compute-bound. `--figures` picks some of the figures (default: all but the opt-in
+layout comparison; `--figures=all,layout` adds it). Which
 runs serve which figure: each figure's module in sfagents/reproduce/; what each scale
 changes: sfagents/reproduce/plan.py.
 """
@@ -29,7 +30,10 @@ from absl import app, flags
 _SCALE = flags.DEFINE_string("scale", "quick", "full (SPEC budgets, 10 seeds), quick or tiny.")
 _WORKDIR = flags.DEFINE_string("workdir", None, "Directory of the runs and the report.")
 _FIGURES = flags.DEFINE_string(
-    "figures", "all", "Comma-separated figures (5a,5b,6a,6b,7), or all of them."
+    "figures",
+    "all",
+    "Comma-separated figures (5a,5b,6a,6b,7; layout, opt-in), all (every one but the "
+    "opt-in ones) or e.g. all,layout.",
 )
 _JOBS = flags.DEFINE_integer("jobs", 0, "Runs at a time (0: the scale's default).")
 _DEVICES = flags.DEFINE_integer("devices", 0, "CPU devices per run (0: cores / jobs).")
@@ -73,8 +77,7 @@ def _interrupt(signum, _frame):
 def main(argv):
     del argv
     from sfagents import atomic, metrics
-    from sfagents.reproduce import FIGURES
-    from sfagents.reproduce.plan import SCALES, ReproduceError, plan
+    from sfagents.reproduce.plan import SCALES, ReproduceError, chosen, plan
     from sfagents.reproduce.report import collect, draw, report
     from sfagents.reproduce.scheduler import run_jobs
 
@@ -88,10 +91,9 @@ def main(argv):
         fail(f"--jobs={jobs} and --devices={_DEVICES.value} are invalid: allowed ints >= 1")
     devices = _DEVICES.value or max(1, cores // jobs)
     wanted = tuple(f.strip().lower() for f in _FIGURES.value.split(",") if f.strip())
-    if wanted == ("all",):
-        wanted = tuple(FIGURES)
     runs = os.path.abspath(os.path.join(workdir, "runs"))
     try:
+        wanted = tuple(chosen(wanted))
         jobs_planned = plan(_SCALE.value, wanted, runs)
     except ReproduceError as error:
         fail(str(error))

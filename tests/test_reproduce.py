@@ -51,9 +51,10 @@ def test_plan_for_one_figure_brings_its_dependencies_only():
 
 def test_the_registry_drives_the_plan():
     """A plan for one figure holds exactly the jobs its module lists, in its order; the
-    whole plan holds every figure's jobs once, each naming the figures that need it."""
+    whole plan (every figure, the opt-in ones too) holds every figure's jobs once, each
+    naming the figures that need it."""
     for scale, b in SCALES.items():
-        whole = {j.name: j for j in plan(scale, runs="/r")}
+        whole = {j.name: j for j in plan(scale, ("all", "layout"), runs="/r")}
         for name, module in FIGURES.items():
             own = [j.name for j in module.jobs(b, "/r")]
             alone = plan(scale, (name,), "/r")
@@ -62,8 +63,9 @@ def test_the_registry_drives_the_plan():
             assert all(name in whole[n].figures for n in own), (scale, name)
         every = {j.name for module in FIGURES.values() for j in module.jobs(b, "/r")}
         assert set(whole) == every
-    assert plan("tiny", None, "/r") == plan("tiny", tuple(FIGURES), "/r")
-    assert whole["sf_12"].figures == ("5a", "5b", "6a", "6b", "7")
+    default = tuple(n for n in FIGURES if n != "layout")
+    assert plan("tiny", None, "/r") == plan("tiny", default, "/r") == plan("tiny", ("all",), "/r")
+    assert whole["sf_12"].figures == ("5a", "5b", "6a", "6b", "7", "layout")
 
 
 def test_figures_that_share_a_job_must_build_it_alike(monkeypatch):
@@ -446,3 +448,25 @@ def test_fig5a_verdicts_hold_at_95_percent(tmp_path, zero_shot, zero_shot_word, 
     assert f"| more than 70% | {zero_shot_word} ({zero_shot - 7.0:+.2f}, 95% CI [" in text
     row = [line for line in text.splitlines() if "until it gives 95%" in line][0]
     assert f"| about 800 | {reach_word} (" in row, row
+
+
+def test_the_layout_comparison_is_opt_in_and_reports_both_layouts(tmp_path):
+    assert "layout" not in {f for j in plan("full") for f in j.figures}
+    jobs = {j.name: j for j in plan("full", ("all", "layout"))}
+    assert jobs["dqn_w3_e1t10"].figures == ("layout",)
+    assert jobs["sf_12"].figures[-1] == "layout" and "5a" in jobs["sf_12"].figures
+    ours, theirs = jobs["dqn_w3"].overrides, jobs["dqn_w3_e1t10"].overrides
+    assert theirs == (*ours, "actor.num_envs=1", "learner.unroll_length=10")
+
+    layout = FIGURES["layout"]
+    runs = tmp_path / "runs"
+    curve = [[1.0] * 10, [8.0] * 10]  # both reach 8 at their second point, 200 transitions
+    for suffix, gap in (("", 0.0), ("_e1t10", 1.5)):
+        _run(runs / f"dqn_w3{suffix}", curve, 9.0 + gap + SPREAD)
+        _run(runs / f"sf_12{suffix}", [[8.0] * 10], 8.0 + SPREAD[::-1])
+    f = layout.collect(str(runs))
+    text = "\n".join(layout.section(f))
+    assert text.count("| 200 [200, 200] (10 of 10 seeds) |") == 2
+    assert "Q-learning +1.50, 95% CI [" in text and "GPE + GPI +0.00, 95% CI [" in text
+    assert layout.draw(str(runs), str(tmp_path)) == [str(tmp_path / "layout.png")]
+    assert (tmp_path / "layout.png").stat().st_size > 1000

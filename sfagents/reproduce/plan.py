@@ -193,16 +193,20 @@ def library(runs: str, job: str = "sf_12") -> str:
 
 
 def chosen(figures_wanted=None) -> dict:
-    """The registry's entries for `figures_wanted` (None: every figure), in its order."""
+    """The registry's entries for `figures_wanted`, in its order. None, or the name "all"
+    among them, stands for every figure that is not opt-in (`OPT_IN`)."""
     from sfagents.reproduce import FIGURES  # here: the figure modules import this one
 
-    if figures_wanted is None:
-        figures_wanted = tuple(FIGURES)
+    default = tuple(n for n, m in FIGURES.items() if not getattr(m, "OPT_IN", False))
+    figures_wanted = ("all",) if figures_wanted is None else tuple(figures_wanted)
+    if "all" in figures_wanted:
+        figures_wanted = (*default, *(f for f in figures_wanted if f != "all"))
     unknown = [f for f in figures_wanted if f not in FIGURES]
     if unknown or not figures_wanted:
         raise ReproduceError(
             f"--figures={','.join(figures_wanted)!r} is invalid: allowed a comma-separated "
-            f"subset of {','.join(FIGURES)}"
+            f"subset of {','.join(FIGURES)}, or all (every one but the opt-in "
+            f"{','.join(n for n in FIGURES if n not in default)})"
         )
     return {name: module for name, module in FIGURES.items() if name in figures_wanted}
 
