@@ -6,7 +6,16 @@ Member s of a run (one of `num_seeds`, a leading array axis) is seeded with
 
 from __future__ import annotations
 
+import math
+
 import ml_collections
+
+# Unit task vectors [sin theta, cos theta] at theta = -90, -75, ..., 180 degrees: the
+# directions of Fig. 6's 19 test tasks, as held-out tasks of the learned features (Fig. 5B).
+CIRCLE_TASKS = tuple(
+    (round(math.sin(math.radians(a)), 6), round(math.cos(math.radians(a)), 6))
+    for a in range(-90, 181, 15)
+)
 
 
 def get_config() -> ml_collections.ConfigDict:
@@ -73,6 +82,7 @@ def get_config() -> ml_collections.ConfigDict:
     # stage 1: the tasks regressed (paper: w1, w2, w5, w4) and the held-out one (w3)
     c.phi_learning.train_tasks = ((1.0, 0.0), (0.0, 1.0), (1.0, 1.0), (-1.0, 1.0))
     c.phi_learning.heldout_w = (1.0, -1.0)
+    c.phi_learning.heldout_tasks = ()  # more held-out tasks, fitted on w's data (fig. 5B: 19)
     c.phi_learning.sf_episode_length = 40  # stage 2: SF training episodes' length
     c.phi_learning.sf_eval_points = 20  # stage 2: evaluation points (if they divide)
     c.phi_learning.regress_learning_rate = 3e-2  # stage 3: Adam step of the online w

@@ -16,6 +16,7 @@ from configs import base
 def get_config(arg: str | None = None):
     c, pairs = base.make(arg, "configs/phi_features.py", allowed=("dims",))
     c.job = "phi_features"
+    c.phi_learning.heldout_tasks = base.CIRCLE_TASKS
     dims = pairs.get("dims", "234")
     if not dims or any(d not in "234" for d in dims) or len(set(dims)) != len(dims):
         raise ValueError(

@@ -21,6 +21,7 @@ def get_config(arg: str | None = None):
             f"configs/phi_learning.py argument dim={dim!r} is invalid: allowed 2, 3, 4"
         )
     c.job = "phi_learning"
+    c.phi_learning.heldout_tasks = base.CIRCLE_TASKS
     c.phi_learning.dim = int(dim)
     c.env.kwargs.task = "linear"
     c.env.w = (1.0, -1.0)

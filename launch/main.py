@@ -278,6 +278,14 @@ def _validate_regression_tasks(config) -> None:
                     "vectors (each is scaled to unit norm)"
                 )
         envs.check_w(env, config.phi_learning.heldout_w, "config.phi_learning.heldout_w")
+        extra = config.phi_learning.heldout_tasks
+        if not isinstance(extra, tuple | list):
+            raise ValueError(
+                f"config.phi_learning.heldout_tasks={extra!r} is invalid: allowed a tuple of "
+                f"task vectors of {env.num_features} numbers"
+            )
+        for w in extra:
+            envs.check_w(env, w, "config.phi_learning.heldout_tasks")
     except ValueError as error:  # ConfigError too
         fail(str(error))
 

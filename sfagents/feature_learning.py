@@ -252,7 +252,11 @@ def heldout_regression_error(
 ):
     """How well phi_tilde explains a task it was not trained on: fresh balanced random-policy
     data, the least-squares fit of r = phi . w on phi_tilde (paper Exp. 9), and its mean
-    squared error and fraction of unexplained variance on those transitions."""
+    squared error and fraction of unexplained variance on those transitions.
+
+    w: [D], or [K, D] for K tasks fitted on the same data; then mse and unexplained are
+    [K] and w_tilde [K, c].
+    """
     from sfagents import task_inference
 
     key_data, key_keep = jax.random.split(key)
@@ -260,15 +264,20 @@ def heldout_regression_error(
     keep = balanced_keep(key_keep, jnp.any(phi != 0, axis=-1))
     dim = net.num_outputs // env.num_actions
     features = phi_tilde(net, params, obs, action, dim) * keep[:, None]
-    r = (phi @ jnp.asarray(w, jnp.float32)) * keep
-    stats = task_inference.accumulate(
-        task_inference.init_statistics(features.shape[1]), features, r
-    )
-    w_tilde = task_inference.solve(stats)
     n = jnp.sum(keep)
-    mse = jnp.sum((features @ w_tilde - r) ** 2) / n
-    variance = jnp.sum(keep * (r - jnp.sum(r) / n) ** 2) / n
-    return {"mse": mse, "unexplained": mse / variance, "w_tilde": w_tilde}
+
+    def fit(w):
+        r = (phi @ w) * keep
+        stats = task_inference.accumulate(
+            task_inference.init_statistics(features.shape[1]), features, r
+        )
+        w_tilde = task_inference.solve(stats)
+        mse = jnp.sum((features @ w_tilde - r) ** 2) / n
+        variance = jnp.sum(keep * (r - jnp.sum(r) / n) ** 2) / n
+        return {"mse": mse, "unexplained": mse / variance, "w_tilde": w_tilde}
+
+    w = jnp.asarray(w, jnp.float32)
+    return fit(w) if w.ndim == 1 else jax.vmap(fit)(w)
 
 
 # -- the learned feature model on disk ---------------------------------------------------

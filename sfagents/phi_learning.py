@@ -2,7 +2,8 @@
 
 1. `phi_model/`: phi_tilde of dimension c, trained by multitask regression
    (`feature_learning.train`) on the tasks `phi_learning.train_tasks` for every seed, with
-   its reward-regression error on the held-out task `phi_learning.heldout_w`; or none,
+   its reward-regression error on the held-out task `phi_learning.heldout_w` (and on
+   `phi_learning.heldout_tasks`, from the same data); or none,
    when `phi_learning.model` names a model trained elsewhere (a `phi_features` job's,
    `run_features`: several c trained together on one stream of data, each what its own
    job would train);
@@ -139,7 +140,8 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
             out_shardings=per_seed,
         )
         w = tuple(c.phi_learning.heldout_w)
-        heldout = [_heldout(feature_learning.model(dim, s.hidden, env), env, w) for dim in todo]
+        tasks = (w, *(tuple(t) for t in c.phi_learning.heldout_tasks))
+        heldout = [_heldout(feature_learning.model(dim, s.hidden, env), env, tasks) for dim in todo]
         shapes = jax.eval_shape(regress, seeds)  # with its out_shardings
         runtime.side_by_side(
             [(regress, (seeds,))]
@@ -147,12 +149,16 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
         )
         trained = regress(seeds)
         for dim, h, (params, _, losses) in zip(todo, heldout, trained, strict=True):
-            errors = h(params, seeds)
+            errors = jax.tree.map(np.asarray, h(params, seeds))  # [S, K]: w, then the tasks
             info = {
                 "final_train_loss": metrics.mean_sem(np.asarray(losses)[:, -1]),
                 "heldout_w": list(w),
-                "heldout_mse": metrics.mean_sem(np.asarray(errors["mse"])),
-                "heldout_unexplained": metrics.mean_sem(np.asarray(errors["unexplained"])),
+                "heldout_mse": metrics.mean_sem(errors["mse"][:, 0]),
+                "heldout_unexplained": metrics.mean_sem(errors["unexplained"][:, 0]),
+                "heldout_tasks": [list(t) for t in tasks[1:]],
+                "heldout_tasks_unexplained": [
+                    metrics.mean_sem(errors["unexplained"][:, k]) for k in range(1, len(tasks))
+                ],
                 **model_settings(c, dim),
             }
             path = paths[dims.index(dim)]
@@ -160,12 +166,13 @@ def train_models(c, dims: tuple[int, ...], paths: list[str]) -> list[dict]:
     return [feature_learning.read_metadata(p) for p in paths]
 
 
-def _heldout(net, env: base.Environment, w: tuple):
-    """The held-out regression error of a model on task `w`, per seed (seeds vmapped)."""
+def _heldout(net, env: base.Environment, tasks: tuple):
+    """The held-out regression errors of a model on `tasks` [K][D], fitted on one set of
+    data, per seed (seeds vmapped): [S, K]."""
 
     def heldout_error(params, seed):
         key = jax.random.fold_in(jax.random.key(seed), 1)
-        return feature_learning.heldout_regression_error(net, params, key, w, env)
+        return feature_learning.heldout_regression_error(net, params, key, tasks, env)
 
     return jax.jit(jax.vmap(heldout_error))
 

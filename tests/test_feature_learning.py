@@ -660,3 +660,18 @@ def test_heldout_regression_error_of_a_random_model_is_finite_and_in_range():
     assert out["w_tilde"].shape == (3,)
     assert np.isfinite(float(out["mse"])) and np.isfinite(np.asarray(out["w_tilde"])).all()
     assert 0.0 <= float(out["unexplained"]) <= 1.5
+
+
+def test_heldout_regression_error_of_several_tasks_fits_each_on_the_same_data():
+    """w [K, D]: each task's fit is the one a call with that task alone gives (the same
+    data, drawn from the same key), up to float32 rounding of the batched solve."""
+    params = fl.model(3, TINY.hidden, DATA_ENV).init(jax.random.key(4), jnp.zeros(OBS_SHAPE))
+    tasks = np.array([[1.0, -1.0], [0.6, 0.8], [-1.0, 0.0]], np.float32)
+    both = _heldout(3)(params, jax.random.key(5), tasks)
+    assert both["mse"].shape == both["unexplained"].shape == (3,)
+    assert both["w_tilde"].shape == (3, 3)
+    for k, w in enumerate(tasks):
+        alone = _heldout(3)(params, jax.random.key(5), w)
+        for name in ("mse", "unexplained", "w_tilde"):
+            np.testing.assert_allclose(both[name][k], alone[name], rtol=1e-4, atol=1e-6)
+    assert len({float(x) for x in both["unexplained"]}) == 3  # three different tasks

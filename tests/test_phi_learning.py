@@ -84,6 +84,9 @@ def test_a_job_given_a_trained_model_uses_it_and_the_pipeline_resumes(tmp_path):
     c.phi_learning.dims = (2, 3)
     trained = phi_learning.run_features(c, str(tmp_path / "features"))
     assert set(trained) == {"phi_2", "phi_3"} and trained["phi_3"]["dim"] == 3
+    circle = trained["phi_3"]["heldout_tasks_unexplained"]  # Fig. 6's 19 directions
+    assert len(circle) == len(trained["phi_3"]["heldout_tasks"]) == 19
+    assert all(0.0 <= t["mean"] <= 1.5 for t in circle)
     c.phi_learning.model = str(tmp_path / "features" / "phi_2")
     with Compiles() as compiles:
         info = phi_learning.train_features(c, str(tmp_path / "job"))

@@ -16,6 +16,8 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
+
 from sfagents import figures
 from sfagents.reproduce.common import curve_points, final_score, fmt, read_results
 from sfagents.reproduce.fig5a import regress_w
@@ -68,9 +70,21 @@ def _curves(runs: str, label) -> dict[str, str]:
 def collect(runs: str) -> dict:
     label = lambda c: "true_phi" if c is None else f"learned_phi_{c}"
     out = {name: curve_points(d, "episodes", 30) for name, d in _curves(runs, label).items()}
-    out["heldout_w3_mse"] = {
-        f"learned_phi_{c}": read_results(os.path.join(runs, f"phi_{c}"))["phi_model"]["heldout_mse"]
+    models = {
+        f"learned_phi_{c}": read_results(os.path.join(runs, f"phi_{c}"))["phi_model"]
         for c in learned_dims(runs)
+    }
+    out["heldout_w3_mse"] = {name: m["heldout_mse"] for name, m in models.items()}
+    # The 19 directions of Fig. 6's tasks: the fraction of each one's reward variance that
+    # phi_tilde leaves unexplained, its worst and its median over the tasks (seed means).
+    out["heldout_circle_unexplained"] = {
+        name: {
+            "max": max(t["mean"] for t in m["heldout_tasks_unexplained"]),
+            "median": float(np.median([t["mean"] for t in m["heldout_tasks_unexplained"]])),
+            "n_tasks": len(m["heldout_tasks_unexplained"]),
+        }
+        for name, m in models.items()
+        if m.get("heldout_tasks_unexplained")
     }
     return out
 
@@ -112,12 +126,22 @@ def section(f: dict) -> list[str]:
             p = [q for q in f[name] if q["episodes"] == e]
             cells.append(fmt(p[0]) if p else "n/a")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    mse = f["heldout_w3_mse"]
+    mse, circle = f["heldout_w3_mse"], f.get("heldout_circle_unexplained", {})
     return lines + [
         "",
         "Reward-regression error of phi_tilde on the held-out w3 (mean squared error): "
         + ", ".join(f"c={n[-1]}: {mse[n]['mean']:.2g}" for n in mse)
-        + ".",
+        + ". On tasks in the 19 directions of Fig. 6's, the fraction of the reward's "
+        "variance left unexplained, worst and median over the tasks: "
+        + (
+            ", ".join(f"c={n[-1]}: {v['max']:.2g} and {v['median']:.2g}" for n, v in circle.items())
+            or "n/a"
+        )
+        + ". What this does and does not show: w3 = [1, -1] is -1 x w4, a training task, "
+        "and the four training tasks span every task of these two features, so a small "
+        "error on any of them says that phi_tilde fits the training rewards well (their "
+        "span holds every linear task), not that it generalises beyond them; a task "
+        "outside that span would need features with more than two true dimensions.",
         "",
         "![Fig. 5B](fig5b.png)",
         "",
