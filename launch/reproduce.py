@@ -27,7 +27,9 @@ import time
 
 from absl import app, flags
 
-_SCALE = flags.DEFINE_string("scale", "quick", "full (SPEC budgets, 10 seeds), quick or tiny.")
+_SCALE = flags.DEFINE_string(
+    "scale", "quick", "full (the protocol's budgets, 10 seeds), quick or tiny."
+)
 _WORKDIR = flags.DEFINE_string("workdir", None, "Directory of the runs and the report.")
 _FIGURES = flags.DEFINE_string(
     "figures",

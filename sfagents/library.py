@@ -33,7 +33,6 @@ import orbax.checkpoint as ocp
 
 from sfagents import actor, envs, gpi, networks
 from sfagents.envs.base import Environment, EnvParams
-from sfagents.envs.scavenger import Scavenger
 
 VERSION = 2
 
@@ -264,16 +263,33 @@ def _keep_policies(member: Member, local: list[int]) -> Member:
     return member._replace(params=params, policies=member.policies[np.asarray(local)])
 
 
-def single_network(path: str, field: str, num_features: int) -> Member:
-    """The one SF network of the library at `path` (agents built on a library use one)."""
+def feature_name(model: str = "") -> str:
+    """A library's `feature`: "phi" (the environment's), or "phi_tilde:<absolute path>" of
+    the learned feature model its SFs are of."""
+    return f"phi_tilde:{os.path.abspath(model)}" if model else "phi"
+
+
+def single_network(
+    path: str, field: str, num_features: int, feature: str = "phi", seeds: int | None = None
+) -> Member:
+    """The one SF network of the library at `path` (agents built on a library use one),
+    whose SFs are of `feature` (`feature_name`) and, if `seeds` is given, that many seeds."""
     lib = load(path)
+    invalid = f"config.{field}={path!r} is invalid: allowed a library of"
     if len(lib.members) != 1 or lib.num_features != num_features:
         raise LibraryError(
-            f"config.{field}={path!r} is invalid: allowed a library of one SF network over "
-            f"{num_features} features (it has {len(lib.members)} members over "
-            f"{lib.num_features})"
+            f"{invalid} one SF network over {num_features} features (it has "
+            f"{len(lib.members)} members over {lib.num_features})"
         )
-    return lib.members[0]
+    if lib.feature != feature:
+        raise LibraryError(f"{invalid} the SFs of {feature} (it has those of {lib.feature})")
+    member = lib.members[0]
+    have = jax.tree.leaves(member.params)[0].shape[0]
+    if seeds is not None and have != seeds:
+        raise LibraryError(
+            f"{invalid} {seeds} seeds, one per seed of the feature model (it has {have})"
+        )
+    return member
 
 
 def load_grown(specs) -> Library:
@@ -422,7 +438,7 @@ def _environment(meta: dict) -> tuple[str, dict | None, Environment]:
     """The evaluation environment metadata.json describes (either version)."""
     if meta.get("version", 1) == 1:  # Scavenger's fields, a static w, 50-step evaluation
         fields = {k: v for k, v in meta["env"].items() if k not in ("w", "episode_length")}
-        return "scavenger", fields, Scavenger(**fields, episode_length=50)
+        return "scavenger", fields, envs.make("scavenger", fields).with_episode_length(50)
     env = meta["env"]
     made = envs.make(env["name"], env["kwargs"]).with_episode_length(env["episode_length"])
     return env["name"], env["kwargs"], made

@@ -501,3 +501,30 @@ def test_sf_agent_loss_equals_independent_sum_of_half_squared_td_errors():
     g_target = jax.grad(lambda tp: agent.loss(params, tp, batch)[0])(target_params)
     for leaf in jax.tree.leaves(g_target):
         np.testing.assert_array_equal(leaf, 0.0)
+
+
+def test_sf_agent_draws_its_policy_once_per_episode_and_keeps_it():
+    """Over three 10-step episodes of 16 environments, each environment's policy index is
+    constant within an episode, and the indices drawn at the episode starts are fresh
+    (uniform over the 3 policies: every one is drawn, and most environments change)."""
+    from sfagents import actor
+
+    env = Scavenger(episode_length=10)
+    inputs = env.inputs()
+    W = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, -1.0]], np.float32)
+    agent = sf.make(inputs, W, eval_w=[1.0, 1.0], num_actions=4, hidden=(8, 16), gamma=GAMMA)
+    params = agent.init_params(jax.random.key(0))
+    E, T = 16, 30
+    state = actor.init(agent, env, env.default_params(), E, jax.random.key(1))
+    run = jax.jit(
+        lambda p, s, k: actor.rollout(
+            agent, env, env.default_params(), p, s, k, jnp.zeros((), jnp.int32), T, 0.1
+        )
+    )
+    policy = np.asarray(run(params, state, jax.random.key(2))[1].extra)  # [T, E]
+    assert policy.shape == (T, E)
+    episodes = policy.reshape(3, 10, E)
+    np.testing.assert_array_equal(episodes, np.broadcast_to(episodes[:, :1], episodes.shape))
+    starts = episodes[:, 0]  # [3, E]
+    assert set(np.unique(starts)) == {0, 1, 2}
+    assert (starts[1:] != starts[:-1]).mean() > 0.4  # 2/3 expected for fresh draws

@@ -403,3 +403,44 @@ def test_a_failed_save_keeps_the_old_library_and_cleans_up(tmp_path, monkeypatch
         library.save(str(tmp_path / "other"), small)
     monkeypatch.undo()
     assert sorted(os.listdir(tmp_path)) == ["lib"]
+
+
+def test_agents_refuse_a_library_of_other_features_or_another_seed_count(tmp_path):
+    """regress_w over a learned phi_tilde needs the SFs of that phi_tilde, one seed of them
+    per seed of the model; omega, which has no feature model, needs SFs of the true phi.
+    Each refusal is one line naming the field."""
+    from configs import omega as omega_config
+    from configs import regress_w as regress_config
+    from sfagents import agents, config, feature_learning
+
+    net = feature_learning.model(2, HIDDEN, Scavenger())
+    keys = jax.random.split(jax.random.key(0), 2)
+    phi_params = jax.vmap(net.init, in_axes=(0, None))(keys, jnp.zeros(OBS_SHAPE))
+    model = str(tmp_path / "phi")
+    feature_learning.save_model(model, phi_params, 2, HIDDEN, Scavenger())
+    over_model = library.feature_name(model)
+    libraries = {}
+    for name, feature, seeds in [
+        ("true", "phi", 2),
+        ("three", over_model, 3),
+        ("ok", over_model, 2),
+    ]:
+        member = make_member(0, [[1, 0], [0, 1]], num_seeds=seeds)
+        libraries[name] = str(tmp_path / name)
+        library.save(libraries[name], library.create(member, Scavenger(), feature=feature))
+
+    def build(c):
+        return agents.build(config.validate(c))
+
+    c = regress_config.get_config("figure=5b")
+    c.regress_w.features = model
+    for name, words in [("true", "the SFs of phi_tilde:"), ("three", "2 seeds, one per seed")]:
+        c.regress_w.library = libraries[name]
+        with pytest.raises(LibraryError, match=f"config.regress_w.library=.*{words}") as error:
+            build(c)
+        assert "\n" not in str(error.value)
+    c.regress_w.library = libraries["ok"]
+    assert build(c).fit is None  # the online estimator, over the model's SFs
+    o = omega_config.get_config(f"library={libraries['ok']}")
+    with pytest.raises(LibraryError, match="config.omega.library=.*the SFs of phi \\(it has"):
+        build(o)

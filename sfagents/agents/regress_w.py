@@ -51,7 +51,13 @@ def build(s) -> Agent:
     o = s.options
     model = feature_learning.load_model(o.features, s.env) if o.features else None
     dim = model.dim if model else s.env.num_features
-    member = library.single_network(o.library, "regress_w.library", dim)
+    member = library.single_network(
+        o.library,
+        "regress_w.library",
+        dim,
+        feature=library.feature_name(o.features),
+        seeds=jax.tree.leaves(model.params)[0].shape[0] if model else None,
+    )
     return make(
         s.env.inputs(),
         member.params,

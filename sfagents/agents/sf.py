@@ -82,8 +82,9 @@ def export(s, params: PyTree, workdir: str) -> None:
         seeds=list(range(s.seed, s.seed + s.num_seeds)),
         source=os.path.abspath(workdir),
     )
-    feature = f"phi_tilde:{os.path.abspath(o.features)}" if o.features else "phi"
-    lib = library.create(member, s.eval_env, feature, s.env_name, s.env_kwargs)
+    lib = library.create(
+        member, s.eval_env, library.feature_name(o.features), s.env_name, s.env_kwargs
+    )
     library.save(os.path.join(workdir, "library"), lib)
 
 
