@@ -42,7 +42,8 @@ def evaluate_sets(
 
     `libraries` maps a set's name to `load_set`'s spec. Returns per set: `w3`
     (mean, sem, n_seeds over seeds of the per-seed mean return), `tasks` (19
-    such entries, in ANGLES_DEG order) and `task_means`.
+    such entries, in ANGLES_DEG order), `task_means`, and `seed_task_means` (each
+    seed's mean over the 19 tasks [S]).
     """
     tasks = np.concatenate([np.asarray([W3], np.float32), fig6_tasks()])
     results = {"angles_deg": list(ANGLES_DEG), "num_episodes": num_episodes, "sets": {}}
@@ -63,6 +64,7 @@ def evaluate_sets(
             "w3": entries[0],
             "tasks": entries[1:],
             "task_means": [e["mean"] for e in entries[1:]],
+            "seed_task_means": per_seed[:, 1:].mean(axis=1).tolist(),
         }
     metrics.write_json(os.path.join(workdir, "results.json"), results)
     plots.polar_returns(

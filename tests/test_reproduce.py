@@ -470,3 +470,32 @@ def test_the_layout_comparison_is_opt_in_and_reports_both_layouts(tmp_path):
     assert "Q-learning +1.50, 95% CI [" in text and "GPE + GPI +0.00, 95% CI [" in text
     assert layout.draw(str(runs), str(tmp_path)) == [str(tmp_path / "layout.png")]
     assert (tmp_path / "layout.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "steps, word",
+    [((0.5, 0.2), "yes"), ((0.5, -0.05), "not shown"), ((0.5, -1.0), "**no**")],
+)
+def test_fig6b_growing_sets_verdict_reads_each_steps_paired_interval(tmp_path, steps, word):
+    """Three grown sets whose seeds' means over the tasks change by `steps` (the same for
+    every seed, plus a small per-seed wobble), against the line -0.05."""
+    fig6b = FIGURES["6b"]
+    entry = {"mean": 1.0, "sem": 0.1, "n_seeds": 10}
+    means = [2.0 + 0.01 * SPREAD]
+    for step in steps:
+        means.append(means[-1] + step + 0.01 * SPREAD[::-1])
+    sets = {
+        name: {"w3": entry, "tasks": [entry] * 19, "seed_task_means": list(m)}
+        for name, m in zip(("Pi4", "Pi42", "Pi425"), means, strict=True)
+    }
+    run = tmp_path / "runs" / "gpi_6b"
+    run.mkdir(parents=True)
+    metrics.write_json(
+        str(run / "results.json"), {"angles_deg": list(range(-90, 181, 15)), "sets": sets}
+    )
+    f = fig6b.collect(str(tmp_path / "runs"))
+    assert set(f["steps"]) == {"Pi4 -> Pi42", "Pi42 -> Pi425"}
+    text = "\n".join(fig6b.section(f))
+    assert (
+        f"each step's change with its 95% interval over seeds: {word}; Pi4 -> Pi42: yes (" in text
+    )

@@ -93,8 +93,3 @@ def fmt(x: dict | None, digits: int = 2) -> str:
     if x is None:
         return "n/a"
     return f"{x['mean']:.{digits}f} ± {x['sem']:.{digits}f}"
-
-
-def verdict(ok: bool | None) -> str:
-    """Whether a measurement agrees with the paper's claim: yes, **no**, or n/a (None)."""
-    return "n/a" if ok is None else ("yes" if ok else "**no**")

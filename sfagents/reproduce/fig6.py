@@ -67,8 +67,9 @@ def draw(runs: str, out_dir: str, figure: str) -> list[str]:
 
 def section(f: dict, figure: str, title: str, origin: str, claim) -> list[str]:
     """The figure's report section: a table of the sets' returns per task, their means
-    over tasks, and `claim(means)` (the paper's claim against those means, by set)."""
-    sets = [n for n in f if n != "w3"]
+    over tasks, and `claim(means, f)` (the paper's claim against those means, by set, and
+    whatever else the figure collected)."""
+    sets = [n for n in f if n not in ("w3", "steps")]
     angles = [p["angle_deg"] for p in f[sets[0]]]
     lines = [
         f"## Fig. {figure.upper()}: GPE + GPI on 19 tasks, {title}",
@@ -90,7 +91,7 @@ def section(f: dict, figure: str, title: str, origin: str, claim) -> list[str]:
         "",
         "Mean over the 19 tasks: " + ", ".join(f"{n} {v:.2f}" for n, v in mean_all.items()),
         "",
-        claim(mean_all),
+        claim(mean_all, f),
         "",
         f"![Fig. {figure.upper()}](fig{figure}.png)",
         "",

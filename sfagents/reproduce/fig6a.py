@@ -22,7 +22,7 @@ def draw(runs: str, out_dir: str) -> list[str]:
     return fig6.draw(runs, out_dir, "6a")
 
 
-def _claim(means: dict[str, float]) -> str:
+def _claim(means: dict[str, float], f: dict) -> str:
     return (
         "Paper: generalization depends on the set; some sets come close to the best "
         "achievable return (about 5) across the whole task space."

@@ -7,9 +7,13 @@ Fig. 6A.
 
 from __future__ import annotations
 
-from sfagents.reproduce import fig6
-from sfagents.reproduce.common import verdict
+import os
+
+from sfagents.reproduce import fig6, stats
+from sfagents.reproduce.common import read_results
 from sfagents.reproduce.plan import Budget, Job
+
+DROP = 0.05  # how far the mean over tasks may fall as a policy is added
 
 
 def jobs(b: Budget, runs: str) -> list[Job]:
@@ -17,20 +21,42 @@ def jobs(b: Budget, runs: str) -> list[Job]:
 
 
 def collect(runs: str) -> dict:
-    return fig6.collect(runs, "6b")
+    """fig6.collect's, and under "steps" each added policy's change of the mean over the
+    19 tasks: the paired difference over seeds (the grown sets share their seeds' SFs)."""
+    out = fig6.collect(runs, "6b")
+    sets = read_results(os.path.join(runs, "gpi_6b"))["sets"]
+    names = list(sets)
+    if all("seed_task_means" in s for s in sets.values()):  # runs from before: without
+        out["steps"] = {
+            f"{a} -> {b}": stats.paired_difference(
+                sets[b]["seed_task_means"], sets[a]["seed_task_means"]
+            )._asdict()
+            for a, b in zip(names, names[1:], strict=False)
+        }
+    return out
 
 
 def draw(runs: str, out_dir: str) -> list[str]:
     return fig6.draw(runs, out_dir, "6b")
 
 
-def _claim(means: dict[str, float]) -> str:
-    """Whether the mean over tasks never drops (by more than 0.05) as the set grows."""
-    m = list(means.values())
-    grows = all(a <= b + 0.05 for a, b in zip(m, m[1:], strict=False))
+def _claim(means: dict[str, float], f: dict) -> str:
+    """Whether the mean over tasks never drops (by more than DROP) as the set grows: each
+    step's paired difference over seeds above -DROP at 95% (`stats.above`)."""
+    steps = {k: stats.above(stats.Interval(**v), -DROP) for k, v in f.get("steps", {}).items()}
+    words = [s.split(" (")[0] for s in steps.values()]
+    if not words:
+        overall = "n/a (its gpi_eval run kept no per-seed scores)"
+    elif "**no**" in words:
+        overall = "**no**"
+    else:
+        overall = "yes" if all(w == "yes" for w in words) else "not shown"
     return (
         "Paper: generalization depends on the set, and a set that grows covers more of "
-        f"the task space. Mean over tasks never drops as policies are added: {verdict(grows)}."
+        f"the task space. Mean over tasks never drops by more than {DROP} as policies are "
+        f"added, each step's change with its 95% interval over seeds: {overall}"
+        + "".join(f"; {k}: {v}" for k, v in steps.items())
+        + "."
     )
 
 
