@@ -359,7 +359,12 @@ def test_tiny_reproduction_end_to_end_then_reuses_every_run(tmp_path):
     with open(os.path.join(workdir, "results.json")) as f:
         results = json.load(f)
     want = {
-        "fig5a": ["dqn_final", "gpi_true_w", "regressed_w_final", "dqn_transitions_to_reach_gpi"],
+        "fig5a": [
+            "dqn_final",
+            "gpi_true_w",
+            "regressed_w_variants",
+            "dqn_transitions_to_reach_gpi",
+        ],
         "fig5b": ["true_phi", "learned_phi_2"],  # tiny learns dimension 2 only
         "fig6a": ["Pi12", "Pi34", "Pi5"],
         "fig6b": ["Pi4", "Pi42", "Pi425", "Pi4251", "Pi42513"],
@@ -368,7 +373,7 @@ def test_tiny_reproduction_end_to_end_then_reuses_every_run(tmp_path):
     for figure, keys in want.items():
         for key in keys:
             assert key in results[figure], (figure, key)
-    for key in ("dqn_final", "gpi_true_w", "regressed_w_final", "dqn_transitions_to_reach_gpi"):
+    for key in ("dqn_final", "gpi_true_w", "dqn_transitions_to_reach_gpi"):
         assert set(results["fig5a"][key]) >= {"mean", "sem", "n_seeds"}
     for name in want["fig6a"] + want["fig6b"]:
         sets = results["fig6a"] if name in results["fig6a"] else results["fig6b"]

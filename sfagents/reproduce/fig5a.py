@@ -77,19 +77,14 @@ def collect(runs: str) -> dict:
     variants = {
         name: {
             "final": final_score(r(name)),
-            "transitions_to_95pct_gpi": figures.transitions_to_reach(r(name), 0.95 * gpi["mean"]),
-            "transitions_to_95pct_gpi_per_seed": transitions_to_reach(r(name), 0.95 * gpi["mean"]),
+            "transitions_to_95pct_gpi": transitions_to_reach(r(name), 0.95 * gpi["mean"]),
         }
         for name in REGRESSED
     }
     return {
         "dqn_final": final_score(r("dqn_w3")),
         "gpi_true_w": gpi,
-        "regressed_w_final": final_score(r("regress_w")),
         "dqn_transitions_to_reach_gpi": transitions_to_reach(r("dqn_w3"), gpi["mean"]),
-        "regressed_w_transitions_to_95pct_gpi": figures.transitions_to_reach(
-            r("regress_w"), 0.95 * gpi["mean"]
-        ),
         "regressed_w_variants": variants,
         # the claims' statistics (stats.py), on the paper's protocol
         "zero_shot_minus_70pct_dqn": stats.difference(zero_shot, dqn, 0.7)._asdict(),
@@ -126,11 +121,12 @@ def section(f: dict) -> list[str]:
     last = f["dqn"][-1]["transitions"] if f["dqn"] else 0
     variants = f["regressed_w_variants"]
     paper = variants[PAPERS_PROTOCOL]
-    hit_per_seed = paper["transitions_to_95pct_gpi_per_seed"]
+    hit_per_seed = paper["transitions_to_95pct_gpi"]
     interval = lambda key: stats.Interval(**f[key])  # noqa: E731
     rows = []
     for name, v in variants.items():
-        curve, seeds = v["transitions_to_95pct_gpi"], v["transitions_to_95pct_gpi_per_seed"]
+        seeds = v["transitions_to_95pct_gpi"]
+        curve = seeds["seed_mean_curve"]
         rows.append(
             f"| `{name}` | {_label(name)} | {fmt(v['final'])} | "
             f"{curve if curve is not None else 'never'} | {seeds['mean']:,.0f} "
