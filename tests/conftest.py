@@ -1,12 +1,12 @@
 """Test set-up: two CPU devices, so that sharding is exercised in every test run, programs
-compiled without LLVM's optimisations, and the launchers' runtime.
+compiled for a short compilation (`launcher.UNOPTIMISED`), and the launchers' runtime.
 
 XLA reads its flags when JAX initialises its backend, so they are set here, before any
-test module imports jax. Tests are mostly compilation, which LLVM at -O0 shortens; the
-programs (XLA's HLO and its passes) are the same, and every equality the tests assert
-holds in both builds. The launchers' subprocesses (tests/launcher.py) inherit the flags;
-the test of the -O0 build itself (tests/test_train.py) compiles its reference at LLVM's
--O3 explicitly.
+test module imports jax. Tests are mostly compilation, which LLVM at -O0 and XLA's plain
+loop emitters for fusions shorten; the programs (XLA's HLO and its passes) are the same,
+and every equality the tests assert holds in either build. The launchers' subprocesses
+(tests/launcher.py) inherit the flags; the test of the -O0 build itself
+(tests/test_train.py) compiles its reference at LLVM's -O3 explicitly.
 """
 
 import os

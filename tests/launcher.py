@@ -1,14 +1,18 @@
 """Runs the launchers (`python -m launch.main`, `launch.sweep`) as subprocesses from the
 repository root."""
 
+import json
 import os
 import pathlib
 import subprocess
 import sys
+import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# conftest.py's flag: LLVM at -O0, in the tests and in the launchers they start.
-UNOPTIMISED = "--xla_backend_optimization_level=0"
+# conftest.py's flags, in the tests and in the launchers they start: LLVM at -O0, and XLA's
+# CPU backend emitting fusions as plain loops rather than through its MLIR fusion emitters
+# (compiles about a third sooner; BENCHMARKS.md).
+UNOPTIMISED = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 
 
 def environment(cpu_devices: int | None = None) -> dict:
@@ -28,6 +32,41 @@ def launch(*args, timeout: int = 300, module: str = "launch.main", env=None):
     """Runs `python -m module args` to the end: a `subprocess.CompletedProcess`."""
     argv, options = _process(module, args, env)
     return subprocess.run(argv, **options, capture_output=True, text=True, timeout=timeout)
+
+
+def launch_forked(
+    commands: list[tuple[list[str], os.PathLike]], module: str = "launch.main", env=None
+) -> list[subprocess.CompletedProcess]:
+    """Each (args, cwd) of `commands` as `python -m module args` run in cwd, all forked from
+    one Python start-up (tests/forked_launches.py): for command lines refused before they
+    train, which would otherwise spend most of their time starting Python and JAX."""
+    with tempfile.TemporaryDirectory() as folder:
+        cases = [
+            {
+                "module": module,
+                "args": [str(a) for a in args],
+                "cwd": str(cwd),
+                **{out: os.path.join(folder, f"{i}.{out}") for out in ("stdout", "stderr", "rc")},
+            }
+            for i, (args, cwd) in enumerate(commands)
+        ]
+        spec = os.path.join(folder, "cases.json")
+        with open(spec, "w") as f:
+            json.dump(cases, f)
+        probe = os.path.join(ROOT, "tests", "forked_launches.py")
+        done = subprocess.run(
+            [sys.executable, probe, spec], cwd=ROOT, env=env or environment(), timeout=300
+        )
+        assert done.returncode == 0, "tests/forked_launches.py failed"
+        return [
+            subprocess.CompletedProcess(
+                [module, *case["args"]],
+                int(pathlib.Path(case["rc"]).read_text()),
+                pathlib.Path(case["stdout"]).read_text(),
+                pathlib.Path(case["stderr"]).read_text(),
+            )
+            for case in cases
+        ]
 
 
 def start(logs: pathlib.Path, *args, module: str = "launch.sweep", env=None) -> subprocess.Popen:

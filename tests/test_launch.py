@@ -20,7 +20,6 @@ from __future__ import annotations
 import concurrent.futures
 import json
 import math
-import os
 import pathlib
 import shutil
 import signal
@@ -31,7 +30,7 @@ import types
 
 import numpy as np
 import pytest
-from launcher import environment
+from launcher import environment, launch_forked
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONFIG = "configs/dqn_w3.py:quick"
@@ -410,6 +409,26 @@ BAD_INPUT = [
         ["--config.job=nope"],
         ["config.job", "'nope'", "'train', 'gpi_eval', 'phi_learning', 'phi_features'"],
     ),
+    (
+        "omega_hold_argument_zero",
+        [f"--config={ROOT}/configs/omega.py:quick,library=nowhere,hold=0"],
+        ["hold"],
+    ),
+    (
+        "omega_hold_steps_zero",
+        [f"--config={ROOT}/configs/omega.py:quick", "--config.omega.hold_steps=0"],
+        ["omega.hold_steps"],
+    ),
+    (
+        "omega_missing_library",
+        [f"--config={ROOT}/configs/omega.py:quick,library=nowhere"],
+        ["not found", "nowhere"],
+    ),
+    (
+        "gpi_eval_missing_library",
+        [f"--config={ROOT}/configs/gpi_eval.py:figure=5a", "--config.gpi_eval.libraries=('a=b',)"],
+        ["not found", "gpi_eval.libraries"],
+    ),
     ("cpu_devices_zero", ["--cpu_devices=0"], ["cpu_devices", "0"]),
     ("missing_workdir", ["--no-workdir"], ["--workdir"]),
     ("missing_config", ["--no-config"], ["--config"]),
@@ -427,15 +446,19 @@ BAD_INPUT = [
 BAD_IDS = [case.values[0] if hasattr(case, "values") else case[0] for case in BAD_INPUT]
 
 
+# Run as plain subprocesses, the Python start-up included: a flag error, a config error and a
+# refusal after JAX is imported. The others fork from one start-up (launcher.launch_forked).
+PLAIN = {"unknown_flag", "unknown_field", "num_seeds_zero"}
+
+
 @pytest.fixture(scope="module")
 def bad_input_runs(env, tmp_path_factory) -> dict:
-    """Every BAD_INPUT case, run concurrently (each only imports and fails)."""
+    """Every BAD_INPUT case, each run in an empty folder of its own (the config named by
+    absolute path); DIR is a folder in it that must not come to exist."""
     folder = tmp_path_factory.mktemp("bad_input")
-
-    def run(case):
+    commands = {}
+    for case in BAD_INPUT:
         name, args, _ = case.values if hasattr(case, "values") else case
-        # Each case runs in an empty folder of its own (the config named by absolute path);
-        # DIR is a folder in it that must not come to exist.
         cwd = folder / name
         cwd.mkdir()
         workdir = None if "--no-workdir" in args else cwd / "run"
@@ -443,12 +466,25 @@ def bad_input_runs(env, tmp_path_factory) -> dict:
         args = [a for a in args if a not in ("--no-workdir", "--no-config")]
         if any(a.startswith("--config=") for a in args):
             config = None
-        result = launch(env, workdir, *args, cwd=cwd, config=config, common=False)
-        return name, (cwd, result)
+        commands[name] = (command(workdir, *args, config=config, common=False)[3:], cwd)
 
-    workers = max(2, os.cpu_count() or 1)
-    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
-        return dict(pool.map(run, BAD_INPUT))
+    def plain(name):
+        args, cwd = commands[name]
+        return subprocess.run(
+            [sys.executable, "-m", "launch.main", *args],
+            cwd=cwd,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT,
+        )
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=len(PLAIN)) as pool:
+        runs = dict(zip(PLAIN, pool.map(plain, PLAIN), strict=True))
+        forked = [name for name in commands if name not in PLAIN]
+        results = launch_forked([commands[name] for name in forked], env=env)
+    runs.update(zip(forked, results, strict=True))
+    return {name: (commands[name][1], runs[name]) for name in commands}
 
 
 @pytest.mark.parametrize(("name", "args", "names"), BAD_INPUT, ids=BAD_IDS)

@@ -501,36 +501,6 @@ def test_omega_until_pickup_run(sf_library, tmp_path):
     assert set(json.loads((run / "fixed_w.json").read_text())) == {"1,1", "1,0", "1,-1"}
 
 
-def assert_one_line_exit_2(out, workdir, *words):
-    assert out.returncode == 2, (out.returncode, out.stderr[-2000:])
-    assert out.stderr.count("\n") == 1 and out.stderr.endswith("\n"), out.stderr
-    for word in words:
-        assert word in out.stderr, out.stderr
-    assert not workdir.exists()
-
-
-def test_hold_zero_is_refused(tmp_path):
-    library = tmp_path / "unused_library"
-    out = launch(
-        f"--config=configs/omega.py:quick,library={library},hold=0", f"--workdir={tmp_path / 'a'}"
-    )
-    assert_one_line_exit_2(out, tmp_path / "a", "hold")
-    out = launch(
-        "--config=configs/omega.py:quick",
-        "--config.omega.hold_steps=0",
-        f"--workdir={tmp_path / 'b'}",
-    )
-    assert_one_line_exit_2(out, tmp_path / "b", "hold_steps")
-
-
-def test_missing_library_is_refused(tmp_path):
-    out = launch(
-        f"--config=configs/omega.py:quick,library={tmp_path / 'nowhere'}",
-        f"--workdir={tmp_path / 'out'}",
-    )
-    assert_one_line_exit_2(out, tmp_path / "out", "not found", "nowhere")
-
-
 @pytest.mark.parametrize(
     ("vectors", "with_zero"), [(0, False), (8, False), (9, True), (7, None), (True, None)]
 )

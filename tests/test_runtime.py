@@ -2,6 +2,7 @@
 `enable()` lowers threefry unrolled (the same bits), compiles side by side, builds
 `jit_once` unoptimised, and sets the device count and the compilation cache default."""
 
+import functools
 import json
 import os
 import subprocess
@@ -12,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from compiles import Compiles
 
-from sfagents.runtime import cache, programs
+from sfagents.runtime import cache, programs, threefry
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EVERY_MODULE = (
@@ -78,9 +79,22 @@ def python(code: str, *args, env=None) -> str:
     return run.stdout
 
 
-def jax_state(first: str) -> dict:
-    """JAX's lowering tables and settings in an interpreter that ran `first`."""
-    return json.loads(python(first + _STATE).splitlines()[-1])
+# The tests' environment with XLA's default fusion emitters: the build where `enable()`
+# unrolls the hash (with the tests' loop emitters, JAX's rolled loop compiles sooner).
+FUSION_EMITTERS = {
+    **os.environ,
+    "XLA_FLAGS": " ".join(
+        f for f in os.environ.get("XLA_FLAGS", "").split() if f != threefry.LOOP_EMITTERS
+    ),
+}
+
+
+@functools.cache
+def jax_state(first: str, emitters: str = "tests") -> dict:
+    """JAX's lowering tables and settings in an interpreter that ran `first` (read once),
+    under the tests' XLA flags or, with emitters="fusion", `FUSION_EMITTERS`."""
+    env = FUSION_EMITTERS if emitters == "fusion" else None
+    return json.loads(python(first + _STATE, env=env).splitlines()[-1])
 
 
 def test_importing_sfagents_changes_nothing_in_jax():
@@ -92,10 +106,14 @@ def test_importing_sfagents_changes_nothing_in_jax():
         assert imported[key] == libraries[key], key
 
 
-def test_enable_lowers_threefry_unrolled_on_the_cpu():
-    jax_only, enabled = jax_state(""), jax_state(EVERY_MODULE + ENABLE)
+def test_enable_lowers_threefry_unrolled_on_the_cpu_unless_xla_emits_plain_loops():
+    assert threefry.LOOP_EMITTERS in os.environ["XLA_FLAGS"].split()  # conftest.py's build
+    jax_only, enabled = jax_state(""), jax_state(EVERY_MODULE + ENABLE, "fusion")
     assert enabled["unrolled"] and not enabled["jax_own"] and not enabled["rolled_loop"]
     assert enabled["threefry_cpu"] != jax_only["threefry_cpu"]
+    loops = jax_state(EVERY_MODULE + ENABLE)
+    assert loops["jax_own"] and loops["rolled_loop"]
+    assert loops["threefry_cpu"] == jax_only["threefry_cpu"]
 
 
 _DRAWS = """
@@ -125,7 +143,7 @@ KNOWN_ANSWERS = [
 
 def test_unrolled_threefry_draws_the_bits_of_the_rolled_loop_and_the_known_answers():
     (rolled, rolled_loop, *rolled_hashes), (unrolled, unrolled_loop, *unrolled_hashes) = (
-        python(_DRAWS, how).splitlines() for how in ("rolled", "unrolled")
+        python(_DRAWS, how, env=FUSION_EMITTERS).splitlines() for how in ("rolled", "unrolled")
     )
     assert (rolled_loop, unrolled_loop) == ("True", "False")  # the lowering took effect
     assert rolled == unrolled and len(rolled) > 100

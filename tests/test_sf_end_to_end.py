@@ -89,17 +89,6 @@ def test_gpi_eval_is_a_job_like_train_finished_refused_if_changed_restarted(
     assert json.loads((workdir / "config.json").read_text())["gpi_eval"]["num_episodes"] == 5
 
 
-def test_gpi_eval_refuses_a_missing_library(tmp_path):
-    out = launch(
-        "--config=configs/gpi_eval.py:figure=5a",
-        f"--config.gpi_eval.libraries=('Pi12={tmp_path / 'nowhere'}',)",
-        f"--workdir={tmp_path / 'out'}",
-    )
-    assert out.returncode == 2
-    assert "not found" in out.stderr and out.stderr.count("\n") == 1
-    assert not (tmp_path / "out").exists()
-
-
 def test_gpi_eval_set_specs_name_each_sets_libraries_in_order():
     from configs import gpi_eval
 

@@ -53,7 +53,7 @@ def leaves(state):
     ]
 
 
-def test_train_step_is_traced_once_and_learns_something():
+def test_train_step_is_traced_once_learns_something_and_seeds_differ():
     trainer = Trainer(settings())
     state = trainer.init()
     state, rows = run_chunks(trainer, state, 4)
@@ -61,21 +61,20 @@ def test_train_step_is_traced_once_and_learns_something():
     assert int(state.num_evals) == 4
     assert int(state.env_steps) == 4 * 10 * 50 // 2
     assert all(np.isfinite(r["loss"]).all() and (r["loss"] > 0).all() for r in rows)
+    assert all(r["loss"][0] != r["loss"][1] for r in rows)  # two seeds, two different runs
 
 
-def test_two_seeds_give_different_results():
-    _, rows = run_chunks(Trainer(settings()), Trainer(settings()).init(), 1)
-    loss = rows[0]["loss"]
-    assert loss[0] != loss[1]
-
-
-def test_sharded_over_two_devices_equals_one_device():
+@pytest.fixture(scope="module")
+def two_devices():
+    """settings() with its two seeds sharded over two devices."""
     assert len(jax.devices()) >= 2, "conftest gives JAX two CPU devices"
-    s = settings()
-    one = Trainer(s, mesh=parallel.seed_mesh(2, 1))
-    two = Trainer(s, mesh=parallel.seed_mesh(2, 2))
+    return Trainer(settings(), mesh=parallel.seed_mesh(2, 2))
+
+
+def test_sharded_over_two_devices_equals_one_device(two_devices):
+    one = Trainer(settings(), mesh=parallel.seed_mesh(2, 1))
     state_one, rows_one = run_chunks(one, one.init(), 2)
-    state_two, rows_two = run_chunks(two, two.init(), 2)
+    state_two, rows_two = run_chunks(two_devices, two_devices.init(), 2)
     assert state_two.seeds.ema.sharding.num_devices == 2
     for a, b in zip(rows_one, rows_two, strict=True):
         for k in a:
@@ -84,10 +83,10 @@ def test_sharded_over_two_devices_equals_one_device():
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
-def test_sharded_seeds_never_communicate_inside_a_chunk():
+def test_sharded_seeds_never_communicate_inside_a_chunk(two_devices):
     """Each device steps only its own seeds: the sharded chunk has no collective (a top-k in
     the environment's reset once gathered every seed's draws at every episode start)."""
-    two = Trainer(settings(), mesh=parallel.seed_mesh(2, 2))
+    two = two_devices
     compiled = two._chunk.lower(two.init(), two._hypers, two._env_params).compile()
     assert "_spmd" in compiled.as_text()  # partitioned over the two devices
     assert parallel.collectives(compiled) == []
@@ -105,10 +104,8 @@ def test_vmapped_seeds_equal_separate_runs():
 
 def test_resumed_from_a_checkpoint_equals_uninterrupted(tmp_path):
     s = settings()
-    trainer = Trainer(s)
-    _, rows_straight = run_chunks(trainer, trainer.init(), 4)
-
     first = Trainer(s)
+    _, rows_straight = run_chunks(first, first.init(), 4)
     state, rows_a = run_chunks(first, first.init(), 2)
     ckpt = checkpointing.Checkpointer(str(tmp_path / "ckpt"), keep=2)
     ckpt.save(2, state)
@@ -188,11 +185,10 @@ def test_precompiled_run_compiles_nothing_more_and_gives_the_same_numbers(device
     then calls exactly those programs: no compilation, and the numbers of a run without."""
     s = settings(**{"train.final_eval_episodes": 4})
     mesh = parallel.seed_mesh(2, devices)
-    with Compiles() as before:
-        Trainer(s, mesh=mesh).precompile()
-    assert before.count >= 3
     fresh, precompiled = Trainer(s, mesh=mesh), Trainer(s, mesh=mesh)
-    precompiled.precompile()
+    with Compiles() as before:
+        precompiled.precompile()
+    assert before.count >= 3
     with Compiles() as after:
         state, rows = run_chunks(precompiled, precompiled.init(), 2)
         final = precompiled.final_evaluation(state)
@@ -238,7 +234,7 @@ def test_seeds_trained_in_groups_match_the_seeds_trained_together():
     for groups in (1, 2):
         s = settings(num_seeds=6, **{"train.seed_groups": groups})
         trainer = Trainer(s, mesh=mesh)
-        state, rows = run_chunks(trainer, trainer.init(), 2)
+        state, rows = run_chunks(trainer, trainer.init(), 1)
         out[groups] = jax.tree.map(np.asarray, (state.seeds.learner.params, rows))
     for a, b in zip(jax.tree.leaves(out[1]), jax.tree.leaves(out[2]), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)

@@ -9,7 +9,8 @@ and launch/sweep.py through it; bench scripts that time work in their own proces
   ~/.cache/sfagents/jax unless JAX_COMPILATION_CACHE_DIR says otherwise);
 - gives JAX the CPU devices asked for (`devices`);
 - lowers the threefry2x32 hash behind `jax.random` unrolled on the CPU (`threefry`): the
-  same bits, compiled sooner;
+  same bits, compiled sooner (unless XLA_FLAGS turns XLA's fusion emitters off, under
+  which JAX's rolled loop compiles sooner);
 - turns on `side_by_side` and `jit_once` (`programs`), which domain code calls: without
   the runtime the first does nothing (each program compiles when it is first called) and
   the second is `jax.jit`.
@@ -47,7 +48,8 @@ def enable(cpu_devices: int | None = None) -> None:
             jax.config.update("jax_compilation_cache_dir", directory)
     if cpu_devices is not None:
         devices.set_cpu_devices(cpu_devices)
-    threefry.unroll_threefry()
+    if threefry.unrolled_compiles_sooner(os.environ.get("XLA_FLAGS", "")):
+        threefry.unroll_threefry()
     _enabled = True
 
 
