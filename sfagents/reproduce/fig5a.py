@@ -108,6 +108,11 @@ def draw(runs: str, out_dir: str) -> list[str]:
     return [path]
 
 
+def _transitions(n) -> str:
+    """A transition count as the report writes it (None: the level is never reached)."""
+    return "never" if n is None else f"{n:,}"
+
+
 def _label(name: str) -> str:
     estimator, behaviour = REGRESSED[name]
     data = "random-policy data" if behaviour == "random" else "GPI-under-random-w data"
@@ -129,7 +134,7 @@ def section(f: dict) -> list[str]:
         curve = seeds["seed_mean_curve"]
         rows.append(
             f"| `{name}` | {_label(name)} | {fmt(v['final'])} | "
-            f"{curve if curve is not None else 'never'} | {seeds['mean']:,.0f} "
+            f"{_transitions(curve)} | {seeds['mean']:,.0f} "
             f"[{seeds['interval']['low']:,.0f}, {seeds['interval']['high']:,.0f}], "
             f"{seeds['n_reached']} of {seeds['n_seeds']} |"
         )
@@ -160,7 +165,7 @@ def section(f: dict) -> list[str]:
         f"{reach['mean']:,.0f} ± {reach['sem']:,.0f} ({reach['n_reached']} of "
         f"{reach['n_seeds']} seeds reach it) | about 60,000 | |",
         f"| the same, on the seed-mean curve | "
-        f"{reach['seed_mean_curve'] if reach['seed_mean_curve'] is not None else 'never'} "
+        f"{_transitions(reach['seed_mean_curve'])} "
         "| about 60,000 | |",
         f"| GPE + GPI, regressed w (`{PAPERS_PROTOCOL}`), final score | {fmt(paper['final'])} "
         "| the true-w level | "
