@@ -108,6 +108,13 @@ def test_a_figure_is_one_module_and_one_registry_line(monkeypatch, tmp_path):
     assert "## Fig. Q: Q-learning on w3" in text and "## Fig. 5A" not in text
     assert "Q-learning for 1,000 transitions (run `dqn_w3`): final score 2.00 ± 1.00." in text
     assert "| dqn_w3 | `dqn_w3.py` |" in text and "![Fig. Q](figq.png)" in text
+    # The opt-in layout section was not chosen: the report names it and how to add it.
+    assert "## Opt-in sections not run here\n\n`layout` (The batch layout of an update" in text
+    assert "`--figures=all,<name>` adds one" in text
+    chosen = types.SimpleNamespace(OPT_IN=True, __doc__="Chosen.", section=lambda r: ["## L"])
+    monkeypatch.setitem(FIGURES, "layout", chosen)
+    text = report({**results, "figlayout": {}}, [], {}, "tiny", "runs")
+    assert "## L" in text and "Opt-in sections" not in text
 
 
 def test_full_scale_keeps_the_spec_budgets():

@@ -61,4 +61,17 @@ def report(results: dict, jobs: list[Job], timings: dict, scale: str, runs: str)
     for name, fig in FIGURES.items():
         if f"fig{name}" in results:
             lines += fig.section(results[f"fig{name}"])
+    left_out = [
+        f"`{name}` ({(fig.__doc__ or name).splitlines()[0].rstrip('.')})"
+        for name, fig in FIGURES.items()
+        if getattr(fig, "OPT_IN", False) and f"fig{name}" not in results
+    ]
+    if left_out:
+        lines += [
+            "## Opt-in sections not run here",
+            "",
+            f"{'; '.join(left_out)}. `--figures=all,<name>` adds one; each runs what would "
+            "cost the default plan more than its other checks do (docs/figures.md).",
+            "",
+        ]
     return "\n".join(lines)

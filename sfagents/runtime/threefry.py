@@ -21,10 +21,10 @@ def unroll_threefry() -> bool:
 
     JAX's CPU lowering is a rolled loop of five iterations, one `while` per hash, which XLA
     compiles more slowly than the straight-line hash (with its fusion emitters); the
-    compiled programs run as fast (BENCHMARKS.md has the times). The hash is integer arithmetic, so the bits are the same
-    (tests/test_runtime.py: the Random123 known answers, and keys and draws against the
-    rolled loop). It uses JAX's private lowering table; returns False and changes nothing
-    when a JAX release has moved it.
+    compiled programs run as fast (BENCHMARKS.md has the times). The hash is integer
+    arithmetic, so the bits are the same (tests/test_runtime.py: the Random123 known
+    answers, and keys and draws against the rolled loop). It uses JAX's private lowering
+    table; returns False and changes nothing when a JAX release has moved it.
     """
     try:
         from jax._src.interpreters import mlir
