@@ -8,11 +8,13 @@ import subprocess
 import sys
 import tempfile
 
+from sfagents.runtime.threefry import LOOP_EMITTERS  # imports no JAX
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # conftest.py's flags, in the tests and in the launchers they start: LLVM at -O0, and XLA's
 # CPU backend emitting fusions as plain loops rather than through its MLIR fusion emitters
 # (compiles about a third sooner; BENCHMARKS.md).
-UNOPTIMISED = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+UNOPTIMISED = f"--xla_backend_optimization_level=0 {LOOP_EMITTERS}"
 
 
 def environment(cpu_devices: int | None = None) -> dict:
