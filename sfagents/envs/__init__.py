@@ -12,7 +12,7 @@ import importlib
 import re
 from collections.abc import Callable
 
-from sfagents.envs import scavenger
+from sfagents.envs import deep_sea_treasure, four_room, minecart, scavenger
 from sfagents.envs.base import Environment, EnvParams, TimeStep, check_w, task_params
 
 __all__ = [
@@ -29,6 +29,9 @@ __all__ = [
 # Built-in name -> factory of keyword arguments.
 BUILTIN: dict[str, Callable[..., Environment]] = {
     "scavenger": scavenger.Scavenger,
+    "four_room": four_room.FourRoom,
+    "deep_sea_treasure": deep_sea_treasure.DeepSeaTreasure,
+    "minecart": minecart.Minecart,
 }
 
 

@@ -125,6 +125,17 @@ class Environment:
         return {f.name: _json(getattr(self, f.name)) for f in dataclasses.fields(self) if f.init}
 
 
+def fail(owner: str, field: str, value, allowed: str):
+    """Raises the one-line ValueError of a bad constructor argument, `Owner.field=value`."""
+    raise ValueError(f"{owner}.{field}={value!r} is invalid: {allowed}")
+
+
+def check_count(owner: str, field: str, value, minimum: int = 1) -> None:
+    """`value` must be an int (not a bool) >= `minimum`, else `fail`."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        fail(owner, field, value, f"must be an int >= {minimum}")
+
+
 def _json(value):
     if isinstance(value, tuple | list):
         return [_json(v) for v in value]

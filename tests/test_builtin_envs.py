@@ -1,0 +1,41 @@
+"""The built-in environments' constructors: a bad argument is one line naming the config
+field, the value and what is allowed (conformance itself: tests/test_mo_gymnasium.py)."""
+
+import pytest
+
+from sfagents import envs
+
+
+@pytest.mark.parametrize(
+    "name, kwargs, message",
+    [
+        (
+            "four_room",
+            {"maze": ["_G", "X"]},
+            "env.kwargs.maze=('_G', 'X') is invalid: allowed rows",
+        ),
+        ("four_room", {"maze": ["_ 4G"]}, "env.kwargs.maze=('_ 4G',) is invalid"),
+        ("four_room", {"episode_length": 0}, "env.kwargs.episode_length=0 is invalid: must be"),
+        ("deep_sea_treasure", {"map": "spiral"}, "env.kwargs.map='spiral' is invalid: allowed"),
+        ("deep_sea_treasure", {"float_state": 1}, "env.kwargs.float_state=1 is invalid"),
+        ("minecart", {"frame_skip": 0}, "env.kwargs.frame_skip=0 is invalid: must be an int"),
+        ("minecart", {"precision": "float16"}, "env.kwargs.precision='float16' is invalid"),
+        ("minecart", {"precision": "float64"}, "float64 needs JAX's 64-bit mode"),
+        ("minecart", {"capacity": -1.0}, "env.kwargs.capacity=-1.0 is invalid: must be"),
+        ("minecart", {"mines": []}, "env.kwargs.mines=[] is invalid: allowed one"),
+    ],
+)
+def test_a_bad_argument_is_one_line_naming_the_field(name, kwargs, message):
+    with pytest.raises(envs.EnvError) as raised:
+        envs.make(name, kwargs)
+    assert message in str(raised.value)
+    assert "\n" not in str(raised.value)
+
+
+@pytest.mark.parametrize("name", ["four_room", "deep_sea_treasure", "minecart"])
+def test_each_builtin_declares_the_protocol(name):
+    env = envs.make(name)
+    assert env.obs_shape == tuple(int(n) for n in env.obs_shape)
+    assert env.default_params().w.shape == (env.num_features,)
+    assert env.with_episode_length(7).episode_length == 7
+    assert envs.make(name, env.spec()) == env  # a library's saved spec rebuilds it
