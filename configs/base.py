@@ -93,6 +93,10 @@ def get_config() -> ml_collections.ConfigDict:
     c.gpi_eval.libraries = ("Pi12=runs/sf_12/library",)  # job "gpi_eval": name=path pairs
     c.gpi_eval.num_episodes = 1000  # GPI episodes per task and seed (protocol section 4.3)
     c.gpi_eval.figure = "6a"  # names the polar plot, fig<figure>.png
+    # (): Scavenger's w3 and Fig. 6's 19 tasks (and the polar plot); else the task vectors
+    # scored, each [D], with the exact optimum beside them where the env is tabular
+    c.gpi_eval.tasks = ()
+    c.gpi_eval.discount = 1.0  # gamma of the scored returns (1: undiscounted, protocol section 3)
 
     c.network = ml_collections.ConfigDict()
     c.network.hidden = (64, 128)  # ReLU torso widths

@@ -307,7 +307,7 @@ def _positive(n) -> bool:
 def validate_gpi_eval(config, workdir: str) -> dict[str, str]:
     """configs/gpi_eval.py: checks every library first; returns them by name."""
     del workdir
-    from sfagents import gpi_eval, library
+    from sfagents import envs, gpi_eval, library
 
     libraries = {}
     for entry in config.gpi_eval.libraries:
@@ -325,24 +325,44 @@ def validate_gpi_eval(config, workdir: str) -> dict[str, str]:
     episodes = config.gpi_eval.num_episodes
     if not isinstance(episodes, int) or episodes < 1:
         fail(f"config.gpi_eval.num_episodes={episodes!r} is invalid: allowed an int >= 1")
+    discount = config.gpi_eval.discount
+    if isinstance(discount, bool) or not isinstance(discount, int | float) or not 0 < discount <= 1:
+        fail(f"config.gpi_eval.discount={discount!r} is invalid: allowed a number in (0, 1]")
+    env = gpi_eval.load_set(next(iter(libraries.values()))).env
+    for k, w in enumerate(config.gpi_eval.tasks):
+        try:
+            envs.check_w(env, w, f"config.gpi_eval.tasks[{k}]")
+        except ValueError as error:
+            fail(str(error))
     return libraries
 
 
 def run_gpi_eval(config, workdir: str, libraries: dict[str, str]) -> dict:
     from sfagents import gpi_eval
 
-    return gpi_eval.evaluate_sets(
-        libraries, config.gpi_eval.num_episodes, config.seed, workdir, config.gpi_eval.figure
+    c = config.gpi_eval
+    if not c.tasks:
+        return gpi_eval.evaluate_sets(libraries, c.num_episodes, config.seed, workdir, c.figure)
+    return gpi_eval.evaluate_tasks(
+        libraries, c.tasks, c.num_episodes, config.seed, workdir, c.discount
     )
 
 
 def report_gpi_eval(results: dict, workdir: str) -> str:
-    """A line per set (w3, then the 19 tasks' means) and where the results are."""
-    lines = [
-        f"{name}: w3 {r['w3']['mean']:.3f} +- {r['w3']['sem']:.3f} ({r['w3']['n_seeds']} "
-        "seeds); 19 tasks " + " ".join(f"{m:.2f}" for m in r["task_means"])
-        for name, r in results["sets"].items()
-    ]
+    """A line per set (w3, then the 19 tasks' means; or the tasks' mean and its fraction
+    of the optimum) and where the results are."""
+    lines = []
+    for name, r in results["sets"].items():
+        if "w3" in r:
+            lines.append(
+                f"{name}: w3 {r['w3']['mean']:.3f} +- {r['w3']['sem']:.3f} ({r['w3']['n_seeds']} "
+                "seeds); 19 tasks " + " ".join(f"{m:.2f}" for m in r["task_means"])
+            )
+            continue
+        line = f"{name}: mean over {len(r['tasks'])} tasks {r['mean']['mean']:.4f}"
+        if "of_optimal" in r:
+            line += f", {r['of_optimal']['mean']:.4f} +- {r['of_optimal']['sem']:.4f} of optimal"
+        lines.append(line)
     return "\n".join([*lines, f"results: {os.path.join(workdir, 'results.json')}"])
 
 

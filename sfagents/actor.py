@@ -122,6 +122,7 @@ def evaluate(
     w: jax.Array | None = None,
     policy_state: PyTree = (),
     observe: Callable | None = None,
+    discount: float = 1.0,
 ) -> jax.Array:
     """Episodes of a deterministic policy on fresh environments, all in parallel: one
     episode each, `env.episode_length` steps at most (rewards after a termination are not
@@ -133,9 +134,11 @@ def evaluate(
         time) instead of the environment's.
       policy_state: the policy's initial per-env state (e.g. an option held).
       observe: optional (policy_state, phi [E, D]) -> policy_state after each step.
+      discount: gamma of the returns, sum_t gamma^t r_t; 1.0, the undiscounted return of
+        protocol section 3, is the default.
 
     Returns:
-      The undiscounted return of each episode [num_episodes] (protocol section 3).
+      The return of each episode [num_episodes].
     """
     key_reset, key_run = jax.random.split(key)
     state = wrappers.reset(key_reset, env, env_params, (num_episodes,))
@@ -155,4 +158,6 @@ def evaluate(
     keys = jax.random.split(key_run, env.episode_length)
     alive = jnp.ones((num_episodes,), bool)
     _, rewards = jax.lax.scan(one_step, (state, policy_state, alive), keys)
+    if discount != 1.0:
+        rewards = rewards * discount ** jnp.arange(env.episode_length, dtype=jnp.float32)[:, None]
     return jnp.sum(rewards, axis=0)

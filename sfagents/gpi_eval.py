@@ -1,5 +1,6 @@
 """Zero-shot GPE + GPI of saved SF libraries on w3 and the 19 test tasks (paper Fig. 5A's
-horizontal line, Fig. 6A and 6B; protocol section 4.3).
+horizontal line, Fig. 6A and 6B; protocol section 4.3), or on any tasks of any
+environment, beside the exact optimum where it is known (`evaluate_tasks`).
 """
 
 from __future__ import annotations
@@ -73,4 +74,61 @@ def evaluate_sets(
         {name: r["task_means"] for name, r in results["sets"].items()},
         title=f"Fig. {figure}: GPE + GPI on 19 tasks ({num_episodes} episodes per task and seed)",
     )
+    return results
+
+
+def evaluate_tasks(
+    libraries: dict[str, str],
+    tasks,
+    num_episodes: int,
+    seed: int,
+    workdir: str,
+    discount: float = 1.0,
+) -> dict:
+    """Zero-shot GPI of each named library on given tasks [K, D], returns discounted by
+    `discount`; writes results.json.
+
+    Where the environment is tabular (`envs.exact`), each task's optimal return (same
+    discount, the same time limit) comes beside it, and each set's `of_optimal` is, over
+    seeds, (mean over tasks of GPI's return) / (mean over tasks of the optimum).
+
+    Returns: {"tasks": [K][D], "discount", "num_episodes", "optimal": [K] or None,
+    "sets": {name: {"tasks": K (mean, sem, n_seeds) entries, "mean": (mean, sem) of each
+    seed's mean over tasks, "of_optimal": the same as a fraction, when known}}}.
+    """
+    from sfagents.envs import exact
+
+    tasks = np.asarray(tasks, np.float32)
+    sets = {name: load_set(path) for name, path in libraries.items()}
+    env = next(iter(sets.values())).env
+    optimal = None
+    if hasattr(env, "enumerate_states") and not env.step_uses_key:
+        table = exact.tabulate(env)
+        optimal = np.array([exact.optimal_return(env, w, discount, table) for w in tasks])
+    results = {
+        "tasks": tasks.tolist(),
+        "discount": discount,
+        "num_episodes": num_episodes,
+        "optimal": None if optimal is None else optimal.tolist(),
+        "sets": {},
+    }
+    programs = [
+        library.evaluation(
+            lib, tasks, jax.random.fold_in(jax.random.key(seed), i), num_episodes, discount=discount
+        )
+        for i, lib in enumerate(sets.values())
+    ]
+    runtime.side_by_side(programs)
+    for (name, lib), (run, args) in zip(sets.items(), programs, strict=True):
+        per_seed = np.asarray(run(*args)).mean(axis=-1)  # [S, K]
+        entry = {
+            "library": "+".join(os.path.abspath(p) for p in libraries[name].split("+")),
+            "policies": lib.policies.tolist(),
+            "tasks": [metrics.mean_sem(per_seed[:, k]) for k in range(len(tasks))],
+            "mean": metrics.mean_sem(per_seed.mean(axis=1)),
+        }
+        if optimal is not None:
+            entry["of_optimal"] = metrics.mean_sem(per_seed.mean(axis=1) / optimal.mean())
+        results["sets"][name] = entry
+    metrics.write_json(os.path.join(workdir, "results.json"), results)
     return results

@@ -164,6 +164,7 @@ def evaluate(
     env: Environment | None = None,
     env_reward: bool = False,
     env_params: EnvParams | None = None,
+    discount: float = 1.0,
 ) -> np.ndarray:
     """Greedy GPI episodes for each task w (reward phi . w), for every seed.
 
@@ -173,11 +174,12 @@ def evaluate(
       env_reward: score with the environment's own reward (e.g. "more
         abundant") instead of phi . w: GPI with a fixed w on another task.
       env_params: the environment's data (default: its default params).
+      discount: gamma of the returns (1.0: undiscounted, `actor.evaluate`).
 
     Returns:
       returns: float [S, K, num_episodes].
     """
-    run, args = evaluation(library, tasks, key, num_episodes, env, env_reward, env_params)
+    run, args = evaluation(library, tasks, key, num_episodes, env, env_reward, env_params, discount)
     return np.asarray(run(*args))
 
 
@@ -189,6 +191,7 @@ def evaluation(
     env: Environment | None = None,
     env_reward: bool = False,
     env_params: EnvParams | None = None,
+    discount: float = 1.0,
 ) -> tuple[Callable, tuple]:
     """`evaluate`'s program and its arguments, uncalled: `run(*args)` is its returns (so
     several can compile side by side first, `runtime.side_by_side`). The tasks and
@@ -197,13 +200,13 @@ def evaluation(
     env = env or library.env
     env_params = env.default_params() if env_params is None else env_params
     nets = tuple(network(m, library.env) for m in library.members)
-    run = _evaluation_program(nets, env, num_episodes, env_reward)
+    run = _evaluation_program(nets, env, num_episodes, env_reward, float(discount))
     params = [m.params for m in library.members]
     return run, (params, jax.random.split(key, library.num_seeds), tasks, env_params)
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluation_program(nets, env, num_episodes, env_reward):
+def _evaluation_program(nets, env, num_episodes, env_reward, discount):
     """`evaluation`'s jitted program, one per network layout and evaluation: libraries of
     the same shapes (Fig. 6A's Pi12 and Pi34) share it, and so its compilation."""
 
@@ -213,8 +216,9 @@ def _evaluation_program(nets, env, num_episodes, env_reward):
                 out = [net.apply(p, obs) for p, net in zip(params_list, nets, strict=True)]
                 return gpi.gpi_action(jnp.concatenate(out, axis=-3), w), ()
 
+            w_reward = None if env_reward else w
             return actor.evaluate(
-                policy, env, env_params, key, num_episodes, w=None if env_reward else w
+                policy, env, env_params, key, num_episodes, w=w_reward, discount=discount
             )
 
         # The tasks share the seed's parameters: one batch of K x N episodes (plain matmuls).

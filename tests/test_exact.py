@@ -115,3 +115,23 @@ def test_four_room_optimum_bounds_a_scripted_path_and_matches_its_psi():
 def test_a_stochastic_environment_is_refused():
     with pytest.raises(ValueError, match="not tabular"):
         exact.tabulate(scavenger.Scavenger())
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.9])
+def test_evaluate_discounts_an_episode_as_the_front_does(gamma):
+    # right along the surface to column 9, then down to the 23.7 treasure: 19 steps, the
+    # last point of the convex front
+    from sfagents import actor
+
+    env = deep_sea_treasure.DeepSeaTreasure()
+
+    def policy(obs, state):
+        return jnp.where(obs[:, 1] < 9, 3, 1), state
+
+    for w in ([1.0, 0.0], [0.0, 1.0], [0.5, 0.5]):
+        returns = actor.evaluate(
+            policy, env, env.default_params(), jax.random.key(0), 3, w=jnp.asarray(w),
+            discount=gamma,
+        )  # fmt: skip
+        want = env.pareto_front(gamma)[-1] @ np.asarray(w)
+        np.testing.assert_allclose(returns, want, rtol=1e-5)

@@ -139,7 +139,10 @@ class FourRoom(base.Environment):
     def reset(self, key: jax.Array, params: base.EnvParams) -> tuple[jax.Array, State]:
         """A start cell drawn uniformly (the default maze has one), nothing collected."""
         starts = jnp.asarray(self.layout.starts)
-        cell = starts[jax.random.randint(key, (), 0, len(starts))]
+        if len(starts) == 1:  # the default maze: no draw
+            cell = starts[0]
+        else:
+            cell = starts[jax.random.randint(key, (), 0, len(starts))]
         state = State(
             cell=cell,
             collected=jnp.zeros((self.num_shapes,), bool),
