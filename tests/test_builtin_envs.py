@@ -39,3 +39,18 @@ def test_each_builtin_declares_the_protocol(name):
     assert env.default_params().w.shape == (env.num_features,)
     assert env.with_episode_length(7).episode_length == 7
     assert envs.make(name, env.spec()) == env  # a library's saved spec rebuilds it
+
+
+@pytest.mark.parametrize("name", ["four_room", "deep_sea_treasure", "minecart"])
+def test_each_port_has_configs_that_validate(name):
+    from configs import mo_env
+    from sfagents import config
+
+    for agent in ("sf", "dqn"):
+        c = config.validate(mo_env.get_config(f"env={name},agent={agent},quick"))
+        assert c.env == envs.make(name).with_episode_length(c.env.episode_length)
+    gpi = mo_env.get_config(f"env={name},agent=gpi")
+    env = envs.make(name)
+    assert all(len(w) == env.num_features for w in gpi.gpi_eval.tasks)
+    with pytest.raises(ValueError, match="env='pong' is invalid"):
+        mo_env.get_config("env=pong")
