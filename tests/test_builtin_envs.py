@@ -15,6 +15,7 @@ from sfagents import envs
             "env.kwargs.maze=('_G', 'X') is invalid: allowed rows",
         ),
         ("four_room", {"maze": ["_ 4G"]}, "env.kwargs.maze=('_ 4G',) is invalid"),
+        ("four_room", {"maze": ["_  G"]}, "one shape"),
         ("four_room", {"episode_length": 0}, "env.kwargs.episode_length=0 is invalid: must be"),
         ("deep_sea_treasure", {"map": "spiral"}, "env.kwargs.map='spiral' is invalid: allowed"),
         ("deep_sea_treasure", {"float_state": 1}, "env.kwargs.float_state=1 is invalid"),
@@ -35,7 +36,7 @@ def test_a_bad_argument_is_one_line_naming_the_field(name, kwargs, message):
 @pytest.mark.parametrize("name", ["four_room", "deep_sea_treasure", "minecart"])
 def test_each_builtin_declares_the_protocol(name):
     env = envs.make(name)
-    assert env.obs_shape == tuple(int(n) for n in env.obs_shape)
+    assert all(isinstance(n, int) and n > 0 for n in env.obs_shape)
     assert env.default_params().w.shape == (env.num_features,)
     assert env.with_episode_length(7).episode_length == 7
     assert envs.make(name, env.spec()) == env  # a library's saved spec rebuilds it

@@ -49,7 +49,7 @@ def test_deep_sea_treasure_optimum_is_the_best_of_its_front(name):
         best = max(np.max(env.pareto_front(gamma) @ w), never @ w)
         solution = exact.solve(table, w, gamma, env.episode_length)
         start = table.starts[0]
-        # float32: 100 backups of terms up to 124 (eps 6e-8) err by ~1e-6 * 124 at most
+        # float32: returns of terms up to 124 summed over at most 100 steps (eps 6e-8)
         tol = dict(rtol=1e-5, atol=2e-4, err_msg=f"w={w}, gamma={gamma}")
         np.testing.assert_allclose(solution.value[start], best, **tol)
         np.testing.assert_allclose(solution.psi[start] @ w, best, **tol)
@@ -93,7 +93,8 @@ def test_the_greedy_policy_of_deep_sea_treasure_earns_the_optimum_in_the_environ
     returns, steps = rollout_return(env, actions, gamma)
     assert steps == len(actions)
     solution = exact.solve(table, w, gamma, env.episode_length)
-    np.testing.assert_allclose(returns, solution.psi[table.starts[0]], rtol=1e-6)
+    # float32 psi against a float64 sum of ~20 steps: a few ulps
+    np.testing.assert_allclose(returns, solution.psi[table.starts[0]], rtol=1e-5)
     assert returns[0] > 0  # it found a treasure
 
 
@@ -135,3 +136,13 @@ def test_evaluate_discounts_an_episode_as_the_front_does(gamma):
         )  # fmt: skip
         want = env.pareto_front(gamma)[-1] @ np.asarray(w)
         np.testing.assert_allclose(returns, want, rtol=1e-5)
+
+
+def test_four_room_numbers_every_state_once():
+    env = four_room.FourRoom()
+    states = env.enumerate_states()
+    index = jax.jit(jax.vmap(env.state_index))(states)
+    np.testing.assert_array_equal(index, np.arange(len(index)))
+    # the flags' bits: shape k collected alone is bit k
+    one = four_room.State(cell=jnp.array([12, 0]), collected=jnp.arange(12) == 5, t=jnp.int32(0))
+    assert int(env.state_index(one)) == (12 * 13 + 0) * 2**12 + 2**5

@@ -200,7 +200,8 @@ def test_deep_sea_treasure_equals_mo_gymnasium(kwargs):
 def test_deep_sea_treasure_front_is_mo_gymnasium_front():
     from mo_gymnasium.envs.deep_sea_treasure import deep_sea_treasure as reference
 
-    for name, sea in [("convex", reference.DEFAULT_MAP), ("concave", reference.CONCAVE_MAP)]:
+    maps = [("convex", reference.DEFAULT_MAP), ("concave", reference.CONCAVE_MAP)]
+    for name, sea in maps + [("mirrored", reference.MIRRORED_MAP)]:
         for gamma in (1.0, 0.99, 0.9):
             np.testing.assert_allclose(
                 deep_sea_treasure.DeepSeaTreasure(map=name).pareto_front(gamma),
@@ -222,20 +223,22 @@ def test_a_mismatch_names_the_step_and_the_field():
     assert first_mismatch(wrong_obs, reference) == "step 2: obs [2. 2.] != [1 2]"
 
 
-# Minecart step by step: the port's float64 mode computes what MO-Gymnasium computes; the
-# two can differ by an ulp where XLA's sin and cos differ from the C library's, which the
-# float32 observations and ore can show as one float32 ulp (6e-8 relative, values <= 1.5).
+# Minecart step by step: the port's float64 mode computes what MO-Gymnasium computes, with
+# its sines and cosines from the C library (the port's tables); the traces agree bit for
+# bit on the machines of BENCHMARKS.md. The tolerance admits one float32 ulp (6e-8
+# relative, values <= 1.5) in the observations and ore, should a compiler fuse a
+# multiply and an add; a real divergence is far larger.
 MINECART_ATOL = {"obs": 2e-7, "step_obs": 2e-7, "phi": 2e-7}
 
 
-def minecart_reference(actions, z=None, seed=0):
+def minecart_reference(actions, z=None, seed=0, **kwargs):
     """`play_reference` of minecart-v0; with z [N, 4, 2], mining draws the port's
     normals (the k-th mining of step t yields max(0, mean + std z[t, k]))."""
     from mo_gymnasium.envs.minecart import minecart as reference
 
     if z is None:
         np.random.seed(seed)  # scipy's draws come from numpy's global generator
-        return play_reference("minecart-v0", actions)
+        return play_reference("minecart-v0", actions, **kwargs)
     cursor = {"t": -1, "k": 0}
 
     def mine(self):
@@ -252,7 +255,7 @@ def minecart_reference(actions, z=None, seed=0):
     original = reference.Mine.mine
     reference.Mine.mine = mine
     try:
-        return play_reference("minecart-v0", count(actions))
+        return play_reference("minecart-v0", count(actions), **kwargs)
     finally:
         reference.Mine.mine = original
 
@@ -294,27 +297,29 @@ def minecart_controller(rng, epsilon: float, laps: int = 60):
     return actions
 
 
-def test_minecart_equals_mo_gymnasium_given_the_same_draws():
+@pytest.mark.parametrize("incremental", [True, False])
+def test_minecart_equals_mo_gymnasium_given_the_same_draws(incremental):
     rng = np.random.default_rng(3)
     actions = minecart_controller(rng, epsilon=0.1)
     actions += [minecart.RIGHT] + [minecart.ACCELERATE] * 3 + [minecart.NONE] * 60  # a slide
     actions += list(rng.integers(0, 6, 1000))
-    actions += [minecart.LEFT] * 1000  # turning at the base until the time limit
+    actions += [minecart.BRAKE] + [minecart.LEFT] * 1000  # turning on the spot: the time limit
     inner = mo_gymnasium.make("minecart-v0").unwrapped
     assert inner.capacity == minecart.Minecart().capacity
     assert [(*m.pos, *((d.mean(), d.std()) for d in m.distributions)) for m in inner.mines] == [
         (x, y, *ores) for x, y, *ores in minecart.MINES
     ]
     with jax.enable_x64(True):
-        env = envs.make("minecart", {"precision": "float64"})
+        kwargs = {"precision": "float64", "incremental_frame_skip": incremental}
+        env = envs.make("minecart", kwargs)
         z = np.asarray(jax.vmap(env.draws)(step_keys(len(actions))))
         ours = play_port(env, actions)
     assert z.dtype == np.float64
-    reference = minecart_reference(actions, z)
+    reference = minecart_reference(actions, z, incremental_frame_skip=incremental)
     message = first_mismatch(ours, reference, MINECART_ATOL)
     assert message is None, message
     returned = reference["terminated"] & (reference["phi"][:, :2].sum(axis=1) > 0)
-    assert returned.sum() >= 40  # laps brought ore home
+    assert returned.sum() >= (40 if incremental else 5)  # laps (or some) brought ore home
     assert reference["truncated"].sum() >= 1
     np.testing.assert_allclose(np.unique(reference["phi"][:, 2]), [-0.22, -0.12, -0.02], atol=1e-7)
 

@@ -168,7 +168,10 @@ class DeepSeaTreasure(base.Environment):
         """
         steps = _distances(self.sea, STARTS[self.map])
         found = sorted((value, steps[cell]) for cell, value in _treasures(self.sea).items())
-        front = [(v, n) for v, n in found if not any(v2 >= v and n2 < n for v2, n2 in found)]
+        dominated = lambda v, n: any(  # noqa: E731
+            v2 >= v and n2 <= n and (v2, n2) != (v, n) for v2, n2 in found
+        )
+        front = [(v, n) for v, n in found if not dominated(v, n)]
         discounted = [(v * gamma ** (n - 1), -sum(gamma**i for i in range(n))) for v, n in front]
         return np.array(discounted)
 

@@ -70,15 +70,15 @@ class Layout(NamedTuple):
 @functools.cache
 def layout(maze: tuple[str, ...]) -> Layout:
     """The tables of `maze` (rows of equal length over ' ', 'X', '_', 'G', '1'..'3')."""
-    allowed = "allowed rows of one length over ' X_G123', one G and at least one _"
+    allowed = "allowed rows of one length over ' X_G123', one G, at least one _ and one shape"
     if not maze or len({len(row) for row in maze}) != 1 or set("".join(maze)) - set(" X_G123"):
         base.fail("FourRoom", "maze", maze, allowed)
     grid = np.array([list(row) for row in maze])
     goals = np.argwhere(grid.T == "G")[:, ::-1]  # column by column, as (row, col)
     starts = np.argwhere(grid.T == "_")[:, ::-1]
-    if len(goals) != 1 or len(starts) == 0:
-        base.fail("FourRoom", "maze", maze, allowed)
     shapes = np.argwhere(np.isin(grid.T, list(SHAPE_TYPES)))[:, ::-1]
+    if len(goals) != 1 or len(starts) == 0 or len(shapes) == 0:
+        base.fail("FourRoom", "maze", maze, allowed)
     shape_id = np.full(grid.shape, -1, np.int32)
     shape_id[shapes[:, 0], shapes[:, 1]] = np.arange(len(shapes))
     shape_type = np.array([SHAPE_TYPES.index(grid[r, c]) for r, c in shapes], np.int32)

@@ -11,7 +11,8 @@ two ores; each mining action at a mine yields max(0, N(mean_k, std_k)) of ore k,
 down to what the cart (capacity 1.5) still holds. Actions: 0 mine, 1 turn left (-10
 degrees), 2 turn right (+10), 3 accelerate (+0.0075), 4 brake (to a stop), 5 nothing. Each
 action is repeated for `frame_skip` = 4 frames (with `incremental_frame_skip`: the action
-and one move per frame; without: the action scaled by 4 and four moves, once). A cart
+and one move per frame; without: once, a turn or acceleration 4 times as large, or four
+minings each with its own draw, then four moves). A cart
 that hits a border at an angle slides along it and turns 10 degrees. The episode ends
 (terminated) when the cart, having left the base, comes back within 0.15 of it: then
 phi holds the ore it brought; phi's last entry is the fuel of every step (-0.02, -0.12
