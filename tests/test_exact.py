@@ -99,7 +99,8 @@ def test_the_greedy_policy_of_deep_sea_treasure_earns_the_optimum_in_the_environ
 
 
 def test_four_room_optimum_bounds_a_scripted_path_and_matches_its_psi():
-    env = four_room.FourRoom()
+    # 60 steps (the path takes 24): the backups over the full table dominate the test's time
+    env = four_room.FourRoom(episode_length=60)
     table = exact.tabulate(env)
     assert table.next_index.shape == (13 * 13 * 2**12, 4)
     w = np.array([1.0, -1.0, 0.5])
