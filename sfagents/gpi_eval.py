@@ -102,7 +102,7 @@ def evaluate_tasks(
     sets = {name: load_set(path) for name, path in libraries.items()}
     env = next(iter(sets.values())).env
     optimal = None
-    if hasattr(env, "enumerate_states") and not env.step_uses_key:
+    if exact.is_tabular(env):
         table = exact.tabulate(env)
         optimal = np.array([exact.optimal_return(env, w, discount, table) for w in tasks])
     results = {

@@ -56,9 +56,17 @@ class Solution(NamedTuple):
     q: jax.Array
 
 
+NEEDED = ("enumerate_states", "start_states", "state_index")
+
+
+def is_tabular(env: Environment) -> bool:
+    """Whether the solver can solve `env` (module docstring)."""
+    return all(hasattr(env, a) for a in NEEDED) and not env.step_uses_key
+
+
 def _check_tabular(env: Environment) -> None:
-    needed = ("enumerate_states", "start_states", "state_index")
-    if any(not hasattr(env, a) for a in needed) or env.step_uses_key:
+    needed = NEEDED
+    if not is_tabular(env):
         raise ValueError(
             f"env={type(env).__name__} is not tabular: the exact solver needs "
             f"{', '.join(needed)} and a deterministic step (step_uses_key False)"
