@@ -9,6 +9,10 @@ them; median of --repeats calls after a warm-up), and the baselines: MO-Gymnasiu
 registered environment (with its TimeLimit) stepped one at a time in a Python loop, and
 its `MOSyncVectorEnv` of --vector environments, both with pre-drawn random actions and
 resets at episode ends. Ratios are against the single Python-loop environment.
+
+The bridge (`mo_gymnasium:<env-id>`, sfagents/envs/host.py) is timed the same way as the
+ports, at B = 1 and 64 (the jitted scan calling out to the host pool each step), about
+--loop_steps steps a call; its overhead is its time per step less the Python loop's.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from mo_gymnasium.wrappers.vector import MOSyncVectorEnv  # noqa: E402
 
 from bench.env_throughput import _REPEATS, _SIZES, _fmt, default_steps, time_jax  # noqa: E402
 from sfagents import envs, runtime  # noqa: E402
+from sfagents.envs import host  # noqa: E402
 
 IDS = {
     "four_room": "four-room-v0",
@@ -40,6 +45,7 @@ flags.FLAGS.set_default("sizes", ["1", "64", "1024"])
 _ENVS = flags.DEFINE_list("envs", list(IDS), "Environments to time.")
 _LOOP_STEPS = flags.DEFINE_integer("loop_steps", 20_000, "Steps per timed Python-loop repeat.")
 _VECTOR = flags.DEFINE_integer("vector", 64, "Environments in MO-Gymnasium's vector env.")
+_BRIDGE = flags.DEFINE_list("bridge_sizes", ["1", "64"], "Batch sizes of the bridge ([] none).")
 
 
 def time_loop(env_id: str, steps: int, repeats: int) -> list[float]:
@@ -98,6 +104,17 @@ def main(argv):
             f"| {name} | MO-Gymnasium, MOSyncVectorEnv x{_VECTOR.value} | {_fmt(vector)} | "
             f"{vector / loop:.2f}x | |"
         )
+        bridged = envs.make(host.PREFIX + IDS[name])
+        for batch in (int(s) for s in _BRIDGE.value):
+            length = env.episode_length
+            steps = max(1, _LOOP_STEPS.value // batch // length) * length
+            rate = statistics.median(time_jax(batch, steps, repeats, bridged, params, seed=0)[0])
+            overhead = 1e6 / rate - 1e6 / loop
+            print(f"  bridge B={batch}: {_fmt(rate)}/s, {overhead:+.1f} us a step", flush=True)
+            lines.append(
+                f"| {name} | bridge, B={batch} | {_fmt(rate)} | {rate / loop:.2f}x | "
+                f"overhead {overhead:+.1f} us a step |"
+            )
         for batch in (int(s) for s in _SIZES.value):
             steps = default_steps(batch, env.episode_length)
             rates, _, warmup = time_jax(batch, steps, repeats, env, params, seed=0)

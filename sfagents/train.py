@@ -21,7 +21,7 @@ import tqdm
 
 from sfagents import agents, checkpointing, metrics, parallel
 from sfagents.config import Settings
-from sfagents.trainer import Trainer
+from sfagents.trainer import Trainer, TrainState
 
 # -- the run -------------------------------------------------------------------------------
 
@@ -83,7 +83,7 @@ def run_outputs(
     state = trainer.init()
     restored = ckpt.restore_latest(state)
     if restored is not None:
-        _, state = restored
+        state = _fresh_host_episodes(s, restored[1], state)
     done_evals = int(state.num_evals)
     # Every output's rows are cut back to the checkpoint; the clock resumes from the first's.
     elapsed = [_resume_rows(out.workdir, done_evals, writer) for out in outputs]
@@ -159,6 +159,16 @@ def _module(s: Settings):
 
 def _exports(outputs: list[Output]) -> bool:
     return any(hasattr(_module(out.settings), "export") for out in outputs)
+
+
+def _fresh_host_episodes(s: Settings, restored: TrainState, fresh: TrainState) -> TrainState:
+    """The restored state; for a bridged environment (`envs/host.py`), whose episodes are
+    host state that no checkpoint holds, with the fresh state's new episodes in place of
+    the actor's (the resumed run then differs from an uninterrupted one; docs/environments.md)."""
+    if not getattr(s.env, "host", False):
+        return restored
+    actor = restored.seeds.actor._replace(env=fresh.seeds.actor.env)
+    return restored._replace(seeds=restored.seeds._replace(actor=actor))
 
 
 def _export_programs(outputs: list[Output]) -> list[tuple[Callable, tuple]]:

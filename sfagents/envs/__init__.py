@@ -3,7 +3,8 @@
 A name is a built-in (`BUILTIN`, an explicit table) or an entry point
 `package.module:factory`, a function (or class) of keyword arguments that returns a
 `base.Environment`: a user's environment runs without editing sfagents
-(docs/custom_env.md). The entry point is the one place that imports by name.
+(docs/custom_env.md). `mo_gymnasium:<env-id>` bridges any MO-Gymnasium environment
+(`envs/host.py`). The entry point is the one place that imports by name.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import importlib
 import re
 from collections.abc import Callable
 
-from sfagents.envs import deep_sea_treasure, four_room, minecart, scavenger
+from sfagents.envs import deep_sea_treasure, four_room, host, minecart, scavenger
 from sfagents.envs.base import Environment, EnvParams, TimeStep, check_w, task_params
 
 __all__ = [
@@ -43,11 +44,13 @@ def resolve(name: str, field: str = "env.name") -> Callable[..., Environment]:
     """The factory a name stands for: a `BUILTIN` key or `package.module:attribute`."""
     if name in BUILTIN:
         return BUILTIN[name]
+    if str(name).startswith(host.PREFIX) and len(name) > len(host.PREFIX):
+        return host.from_name(name)
     module_name, sep, attribute = str(name).partition(":")
     if not sep or not module_name or not attribute:
         raise EnvError(
             f"{field}={name!r} is invalid: allowed a built-in ({', '.join(sorted(BUILTIN))}) "
-            "or an entry point 'package.module:factory'"
+            "an entry point 'package.module:factory' or 'mo_gymnasium:<env-id>'"
         )
     try:
         module = importlib.import_module(module_name)
@@ -78,8 +81,13 @@ def make(name: str, kwargs: dict | None = None, field: str = "env") -> Environme
         env = factory(**kwargs)
     except (TypeError, ValueError) as error:
         message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        # "Scavenger.task='x' is invalid: ..." names the constructor's own field
-        anchored = re.sub(r"^[A-Za-z_]\w*\.(\w+)=", rf"{field}.kwargs.\1=", message)
+        # "Scavenger.task='x' is invalid: ..." names the constructor's own field, and
+        # "MOGymnasium.name=..." the environment's name (the bridge's id)
+        anchored = re.sub(
+            r"^[A-Za-z_]\w*\.(\w+)=",
+            lambda m: f"{field}.name=" if m[1] == "name" else f"{field}.kwargs.{m[1]}=",
+            message,
+        )
         if anchored != message:
             raise EnvError(anchored) from None
         raise EnvError(f"{field}.kwargs for {name!r}: {message}") from None

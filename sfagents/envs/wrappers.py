@@ -69,6 +69,10 @@ def reset(
 ) -> VecState:
     """Fresh episodes for a batch of environments of shape `batch_shape` (e.g. (E,))."""
     size = math.prod(batch_shape)
+    if getattr(env, "host", False):  # stepped on the host in batches (`envs/host.py`)
+        obs, state = env.reset_batch(key, size)
+        obs, state = jax.tree.map(lambda x: x.reshape(*batch_shape, *x.shape[1:]), (obs, state))
+        return VecState(env=state, obs=obs, episode_return=jnp.zeros(batch_shape, jnp.float32))
     keys = jax.random.split(key, size).reshape(*batch_shape, *key.shape)
     obs, state = _batched(lambda k: env.reset(k, params), len(batch_shape))(keys)
     return VecState(env=state, obs=obs, episode_return=jnp.zeros(batch_shape, jnp.float32))
@@ -102,6 +106,8 @@ def step(
     """
     batch_shape = action.shape
     ndim = len(batch_shape)
+    if getattr(env, "host", False):
+        return _host_step(state, action, env, params, auto_reset)
     key_step, key_reset = jax.random.split(key)
     size = math.prod(batch_shape)
     if env.step_uses_key:
@@ -140,6 +146,22 @@ def step(
         next_env, next_obs = where_done(done, (new.env, new.obs), (env_state, obs_tp1))
         next_return = jnp.where(done, 0.0, episode_return)
     return VecState(env=next_env, obs=next_obs, episode_return=next_return), out
+
+
+def _host_step(state, action, env, params, auto_reset):
+    """`step` of a host environment, which resets ended episodes itself (`envs/host.py`)."""
+    batch_shape = action.shape
+    flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[len(batch_shape) :]), state.env)
+    obs_tp1, next_obs, env_state, phi, terminated, truncated = jax.tree.map(
+        lambda x: x.reshape(*batch_shape, *x.shape[1:]),
+        env.step_batch(flat, action.reshape(-1), auto_reset),
+    )
+    reward = phi @ params.w
+    episode_return = state.episode_return + reward
+    done = terminated | truncated
+    out = StepOutput(obs_tp1, reward, phi, terminated, done, episode_return)
+    next_return = jnp.where(done, 0.0, episode_return) if auto_reset else episode_return
+    return VecState(env=env_state, obs=next_obs, episode_return=next_return), out
 
 
 def where_done(done: jax.Array, fresh: PyTree, old: PyTree) -> PyTree:
