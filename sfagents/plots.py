@@ -77,3 +77,32 @@ def learning_curves(
     ax.legend(fontsize=8)
     _save(fig, path)
     plt.close(fig)
+
+
+def task_returns(
+    path: str,
+    sets: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    optimal: Sequence[float] | None,
+    title: str,
+) -> None:
+    """Returns on K test tasks, the tasks ordered by their optimum where it is known.
+
+    Args:
+      sets: name -> (mean [K], sem [K]) over seeds. optimal: [K] or None.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    first = np.asarray(next(iter(sets.values()))[0], float)
+    order = np.argsort(np.asarray(optimal if optimal is not None else first, float))
+    x = np.arange(len(order))
+    if optimal is not None:
+        ax.plot(x, np.asarray(optimal, float)[order], "k-", label="exact optimum")
+    for name, (mean, sem) in sets.items():
+        mean, sem = np.asarray(mean, float)[order], np.asarray(sem, float)[order]
+        ax.errorbar(x, mean, yerr=sem, fmt="o", ms=3, capsize=2, label=name)
+    ax.set_xlabel("test task (ordered by its optimum)" if optimal is not None else "test task")
+    ax.set_ylabel("discounted return")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+    plt.close(fig)

@@ -1,5 +1,6 @@
 """Agents that learn (issue 21, item 5): short runs on Scavenger whose scores must beat a
-baseline by a stated margin, not merely be finite.
+baseline by a stated margin, not merely be finite; and SFs that converge to the exact
+solution of a small Four-Room maze (the last test).
 
 The baseline is the uniformly random policy's mean return on the same task, measured here
 over 2,000 episodes (its standard error is about 0.02 on every task used). Each margin is
@@ -113,3 +114,66 @@ def test_omega_beats_its_worst_fixed_w(sf_12, tmp_path):
 # pi_[1,0] 3.27 and 3.31 on its task against 1.04; cosines 0.9991 and 0.9994; omega 3.17 and
 # 3.43 against its worst fixed w's 0.27.
 MARGINS = {"dqn": 1.0, "sf": 1.0, "cosine": 0.95, "omega": 1.5}
+
+
+# -- SFs learned for a w against the exact solution (issue 22, item 5) -----------------------
+
+SMALL_MAZE = ("_ 1", " X2", "3 G")
+W_SMALL = (1.0, -0.5, 0.8)  # shape 1 good, shape 2 bad, shape 3 good; the goal adds 1.3
+# The optimal value of the start is 1.99 (gamma 0.9). With these seeds the worst error
+# along the greedy path is 0.055 in the value and 0.045 in psi after 3,000 episodes (0.04
+# over four seeds); after 1,000 it is 0.3 and the path is not yet optimal.
+CONVERGE_EPISODES = 3000
+CONVERGE_TOLERANCE = 0.15
+
+
+def test_sfs_learned_for_a_w_reach_the_exact_values_along_the_greedy_path():
+    """The SF agent learns psi of one policy for w on a 3 x 3 Four-Room maze; along its
+    greedy path from the start, every action is optimal and psi . w and psi are within
+    the tolerance of the exact Q* and psi* (`envs/exact.py`)."""
+    from configs import mo_env
+    from sfagents.envs import exact
+    from sfagents.trainer import Trainer
+
+    gamma, horizon = 0.9, 20
+    c = mo_env.get_config("env=four_room,agent=sf")
+    c.env.kwargs.maze = SMALL_MAZE
+    c.env.episode_length = horizon
+    c.env.w = W_SMALL
+    c.sf.policies = (W_SMALL,)
+    c.learner.discount = gamma
+    c.num_seeds = 2
+    c.train.num_episodes = CONVERGE_EPISODES
+    c.train.eval_every_episodes = CONVERGE_EPISODES
+    c.train.final_eval_episodes = 0
+    s = config.validate(c)
+    trainer = Trainer(s)
+    state = trainer.init()
+    for _ in range(s.num_evals):
+        state, _ = trainer.chunk(state)
+    params = jax.device_get(state.seeds.learner.params)["sf"]
+    member = library.make_member(params, s.options.policies, s.hidden, s.env.num_actions)
+    lib = library.create(member, s.env)
+
+    env, w = s.env, np.asarray(W_SMALL, np.float32)
+    table = exact.tabulate(env)
+    # the agents bootstrap through the time limit: compare with the discounted infinite
+    # horizon (200 backups: gamma^200 is 1e-9 of the largest return)
+    truth = exact.solve(table, w, gamma, 200)
+    states = env.enumerate_states()
+    for seed in range(s.num_seeds):
+        index = int(table.starts[0])
+        for t in range(horizon):
+            state_t = jax.tree.map(lambda x, i=index: x[i], states)
+            obs = env.observe(state_t)
+            psi = np.asarray(library.psi(lib, obs[None]))[seed, 0, 0]  # [A, D]
+            a = int(np.argmax(psi @ w))
+            q_true = np.asarray(truth.q[index])
+            assert q_true[a] >= q_true.max() - 1e-6, (seed, t, "not greedy for w", q_true, a)
+            assert abs(psi[a] @ w - truth.value[index]) <= CONVERGE_TOLERANCE, (seed, t, psi[a] @ w)
+            np.testing.assert_allclose(psi[a], truth.psi[index], atol=CONVERGE_TOLERANCE)
+            if table.terminated[index, a]:
+                break
+            index = int(table.next_index[index, a])
+        else:
+            raise AssertionError("the greedy path does not reach the goal")

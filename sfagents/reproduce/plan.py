@@ -44,6 +44,9 @@ class Budget:
     gpi_episodes: int  # Fig. 6: per task and seed
     final_eval_episodes: int  # per seed, at the end of every training run
     eval_points: int | None = None  # evaluation points of a curve (None: the config's)
+    # each training run of the MO-Gymnasium environments (mo.py; None: configs/mo_env.py's
+    # 4,000 episodes on Four-Room and Deep Sea Treasure, 1,000 on Minecart)
+    mo_episodes: int | None = None
     # Runs side by side, each on 1 CPU device, suit small runs, which are compile-bound
     # (compilation is single-threaded, so each run keeps one core busy). Large runs are
     # compute-bound: side by side they fight over the cores, so they go one at a time on
@@ -96,6 +99,7 @@ SCALES = {
         gpi_episodes=25,
         final_eval_episodes=200,
         eval_points=10,
+        mo_episodes=400,
         xla_flags="",
         eval_xla_flags="--xla_backend_optimization_level=0",
     ),
@@ -113,6 +117,7 @@ SCALES = {
         gpi_episodes=2,
         final_eval_episodes=4,
         eval_points=2,
+        mo_episodes=4,
     ),
 }
 
