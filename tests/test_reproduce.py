@@ -53,8 +53,10 @@ def test_the_registry_drives_the_plan():
     """A plan for one figure holds exactly the jobs its module lists, in its order; the
     whole plan (every figure, the opt-in ones too) holds every figure's jobs once, each
     naming the figures that need it."""
+    opt_in = tuple(n for n, m in FIGURES.items() if getattr(m, "OPT_IN", False))
+    assert opt_in == ("layout", "mo")
     for scale, b in SCALES.items():
-        whole = {j.name: j for j in plan(scale, ("all", "layout"), runs="/r")}
+        whole = {j.name: j for j in plan(scale, ("all", *opt_in), runs="/r")}
         for name, module in FIGURES.items():
             own = [j.name for j in module.jobs(b, "/r")]
             alone = plan(scale, (name,), "/r")
@@ -63,7 +65,7 @@ def test_the_registry_drives_the_plan():
             assert all(name in whole[n].figures for n in own), (scale, name)
         every = {j.name for module in FIGURES.values() for j in module.jobs(b, "/r")}
         assert set(whole) == every
-    default = tuple(n for n in FIGURES if n != "layout")
+    default = tuple(n for n in FIGURES if n not in opt_in)
     assert plan("tiny", None, "/r") == plan("tiny", default, "/r") == plan("tiny", ("all",), "/r")
     assert whole["sf_12"].figures == ("5a", "5b", "6a", "6b", "7", "layout")
 
@@ -114,7 +116,7 @@ def test_a_figure_is_one_module_and_one_registry_line(monkeypatch, tmp_path):
     chosen = types.SimpleNamespace(OPT_IN=True, __doc__="Chosen.", section=lambda r: ["## L"])
     monkeypatch.setitem(FIGURES, "layout", chosen)
     text = report({**results, "figlayout": {}}, [], {}, "tiny", "runs")
-    assert "## L" in text and "Opt-in sections" not in text
+    assert "## L" in text and "`layout` (" not in text
 
 
 def test_full_scale_keeps_the_spec_budgets():
@@ -482,6 +484,40 @@ def test_the_layout_comparison_is_opt_in_and_reports_both_layouts(tmp_path):
     assert "Q-learning +1.50, 95% CI [" in text and "GPE + GPI +0.00, 95% CI [" in text
     assert layout.draw(str(runs), str(tmp_path)) == [str(tmp_path / "layout.png")]
     assert (tmp_path / "layout.png").stat().st_size > 1000
+
+
+def test_the_mo_section_reads_each_port_against_its_exact_optimum(tmp_path):
+    mo = FIGURES["mo"]
+    jobs = {j.name: j for j in plan("full", ("mo",), runs="/r")}
+    assert jobs["four_room_gpi"].needs == ("four_room_sf",)
+    assert "library=/r/four_room_sf/library" in jobs["four_room_gpi"].config
+    assert "train.num_episodes=4" in plan("tiny", ("mo",))[0].overrides
+    assert not any("num_episodes" in o for o in jobs["minecart_dqn"].overrides)  # the config's
+
+    runs = tmp_path / "runs"
+    for env in mo.ENVS:
+        _run(runs / f"{env}_sf", [[1.0, 2.0], [3.0, 4.0]], [3.0, 5.0])
+        _run(runs / f"{env}_dqn", [[0.0, 1.0], [1.0, 2.0]], [1.0, 1.0])
+        tabular = env != "minecart"
+        task = lambda m: {"mean": m, "sem": 0.0, "n_seeds": 2}  # noqa: E731
+        sets = {"Pi_onehot": {"mean": task(0.6), "tasks": [task(0.4), task(0.8)]}}
+        if tabular:
+            sets["Pi_onehot"]["of_optimal"] = task(0.75)
+        (runs / f"{env}_gpi").mkdir()
+        metrics.write_json(
+            str(runs / f"{env}_gpi" / "results.json"),
+            {"discount": 0.95, "tasks": [[1, 0, 0], [0, 1, 0]],
+             "optimal": [0.5, 1.1] if tabular else None, "sets": sets},
+        )  # fmt: skip
+    f = mo.collect(str(runs))
+    assert f["four_room"]["test_tasks"]["optimal_mean"] == pytest.approx(0.8)
+    assert f["four_room"]["test_tasks"]["tasks"][1] == {"w": [0, 1, 0], **task(0.8), "optimal": 1.1}
+    text = "\n".join(mo.section(f))
+    row = "| 4.00 ± 1.00 | 1.00 ± 0.00 | 2 | 0.600 ± 0.000 |"
+    assert f"| four_room {row} 0.800 | 0.750 ± 0.000 |" in text
+    assert f"| minecart {row} n/a | n/a (not tabular) |" in text
+    paths = mo.draw(str(runs), str(tmp_path))
+    assert len(paths) == 6 and all(pathlib.Path(p).stat().st_size > 1000 for p in paths)
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,6 @@
-"""Beyond Scavenger: SFs + GPI and Q-learning on the MO-Gymnasium ports (opt-in:
-`--figures=mo`; docs/environments.md).
+"""Beyond Scavenger: SFs + GPI and Q-learning on the three MO-Gymnasium ports.
+
+Opt-in (`--figures=mo`, or all,mo); docs/environments.md has the setting.
 
 Per environment (four_room, deep_sea_treasure, minecart), from configs/mo_env.py:
   <env>_sf   the SFs of the one-hot tasks, trained together and saved as a library; its
