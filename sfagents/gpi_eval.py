@@ -104,7 +104,7 @@ def evaluate_tasks(
     optimal = None
     if exact.is_tabular(env):
         table = exact.tabulate(env)
-        optimal = np.array([exact.optimal_return(env, w, discount, table) for w in tasks])
+        optimal = exact.optimal_returns(env, tasks, discount, table)
     results = {
         "tasks": tasks.tolist(),
         "discount": discount,

@@ -1,8 +1,6 @@
 """The exact solver against hand-computed values, Deep Sea Treasure's known front, and the
 environments' own rollouts."""
 
-import itertools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,16 +41,19 @@ def dst_weights():
 def test_deep_sea_treasure_optimum_is_the_best_of_its_front(name):
     env = deep_sea_treasure.DeepSeaTreasure(map=name)
     table = exact.tabulate(env)
-    for gamma, w in itertools.product([1.0, 0.95], dst_weights()):
-        # the policies: each front point, or never reaching a treasure in 100 steps
-        never = np.array([0.0, -sum(gamma**i for i in range(env.episode_length))])
-        best = max(np.max(env.pareto_front(gamma) @ w), never @ w)
-        solution = exact.solve(table, w, gamma, env.episode_length)
-        start = table.starts[0]
-        # float32: returns of terms up to 124 summed over at most 100 steps (eps 6e-8)
-        tol = dict(rtol=1e-5, atol=2e-4, err_msg=f"w={w}, gamma={gamma}")
-        np.testing.assert_allclose(solution.value[start], best, **tol)
-        np.testing.assert_allclose(solution.psi[start] @ w, best, **tol)
+    for gamma in (1.0, 0.95):
+        batched = exact.optimal_returns(env, dst_weights(), gamma, table)  # all w at once
+        for w, together in zip(dst_weights(), batched, strict=True):
+            # the policies: each front point, or never reaching a treasure in 100 steps
+            never = np.array([0.0, -sum(gamma**i for i in range(env.episode_length))])
+            best = max(np.max(env.pareto_front(gamma) @ w), never @ w)
+            solution = exact.solve(table, w, gamma, env.episode_length)
+            start = table.starts[0]
+            # float32: returns of terms up to 124 summed over at most 100 steps (eps 6e-8)
+            tol = dict(rtol=1e-5, atol=2e-4, err_msg=f"w={w}, gamma={gamma}")
+            np.testing.assert_allclose(solution.value[start], best, **tol)
+            np.testing.assert_allclose(solution.psi[start] @ w, best, **tol)
+            np.testing.assert_allclose(together, best, **tol)
 
 
 def test_a_rewarded_clock_delays_the_best_treasure_to_the_last_step():

@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sfagents.envs.base import Environment
 
@@ -120,9 +121,29 @@ def solve(table: Table, w, gamma: float, horizon: int) -> Solution:
     return _solve(table, jnp.asarray(w, jnp.float32), jnp.float32(gamma), jnp.int32(horizon))
 
 
-def optimal_return(env: Environment, w, gamma: float, table: Table | None = None) -> float:
-    """The optimal expected discounted return of task w [D] from `env`'s reset (the mean
-    over its start states), over an episode of `env.episode_length` steps."""
+@jax.jit
+def _values(table: Table, ws: jax.Array, gamma: jax.Array, horizon: jax.Array) -> jax.Array:
+    """V_H of K tasks at once, values only: ws [K, D] -> [S, K]."""
+    reward = jnp.einsum("sad,kd->sak", table.phi, ws)  # [S, A, K]
+    keep = (gamma * (1.0 - table.terminated.astype(jnp.float32)))[..., None]  # [S, A, 1]
+
+    def backup(_, value):
+        return jnp.max(reward + keep * value[table.next_index], axis=1)
+
+    zeros = jnp.zeros((reward.shape[0], ws.shape[0]), jnp.float32)
+    return jax.lax.fori_loop(0, horizon, backup, zeros)
+
+
+def optimal_returns(env: Environment, ws, gamma: float, table: Table | None = None) -> np.ndarray:
+    """The optimal expected discounted return of each task of ws [K, D] from `env`'s reset
+    (the mean over its start states), over an episode of `env.episode_length` steps: [K].
+    The tasks share one pass over the states per backup."""
     table = tabulate(env) if table is None else table
-    value = solve(table, w, gamma, env.episode_length).value
-    return float(jnp.mean(value[table.starts]))
+    ws = jnp.asarray(ws, jnp.float32).reshape(-1, table.phi.shape[-1])
+    value = _values(table, ws, jnp.float32(gamma), jnp.int32(env.episode_length))
+    return np.asarray(jnp.mean(value[table.starts], axis=0))
+
+
+def optimal_return(env: Environment, w, gamma: float, table: Table | None = None) -> float:
+    """`optimal_returns` of one task w [D]."""
+    return float(optimal_returns(env, [w], gamma, table)[0])
