@@ -1,0 +1,120 @@
+"""Optimistic linear support (OLS; Roijers et al. 2015), the outer loop of SFOLS (Alegre,
+Bazzan and da Silva, ICML 2022).
+
+A library is a set of value vectors v_i in R^D (each policy's expected discounted sum of
+phi from the start); its value for the task w of the simplex is V_S(w) = max_i w . v_i,
+a convex, piecewise-linear function. OLS asks an oracle for the best policy's value
+vector at one w at a time: first at the extremes of the simplex, then at the corner
+weights of V_S (the vertices of its pieces), the corner of largest optimistic
+improvement first. The optimistic value of a corner w is the least value a convex V*
+that agrees with the oracle at the weights already asked can have at w:
+
+    Vbar(w) = min { sum_k l_k V*(w_k) : l >= 0, sum_k l_k = 1, sum_k l_k w_k = w },
+
+so Vbar(w) - V_S(w) bounds what a new policy can add there. With an exact oracle OLS
+stops with the convex coverage set once no corner can improve (`tolerance`).
+
+`solve(w) -> v` is the oracle: the exact solver of a tabular environment
+(`envs/exact.py`), or the SFs learned for w (SFOLS).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Step(NamedTuple):
+    """One call of the oracle: the weight w [D] asked, the value vector v [D] it returned,
+    and the optimistic improvement at w when it was chosen (inf for the extremes)."""
+
+    w: np.ndarray
+    v: np.ndarray
+    priority: float
+
+
+def corner_weights(values, tolerance: float = 1e-9) -> np.ndarray:
+    """The vertices of V_S(w) = max_i w . v_i over the simplex: [M, D], extremes included.
+
+    A vertex of {(w, u) : u >= w . v_i for all i, w >= 0, sum w = 1} makes D of those
+    inequalities tight; every choice of D of them is solved with sum w = 1, and the
+    solutions that satisfy all of them are kept, once each.
+    """
+    points = np.asarray(values, np.float64)
+    d = points.shape[1]
+    # constraint rows over (w [D], u): planes w . v_i - u = 0, facets w_j = 0
+    planes = np.c_[points, -np.ones(len(points))]
+    facets = np.c_[np.eye(d), np.zeros(d)]
+    rows = np.r_[planes, facets]
+    simplex = np.r_[np.ones(d), 0.0]
+    found = []
+    for chosen in itertools.combinations(range(len(rows)), d):
+        a = np.r_[rows[list(chosen)], simplex[None]]
+        if abs(np.linalg.det(a)) < 1e-12:
+            continue
+        x = np.linalg.solve(a, np.r_[np.zeros(d), 1.0])
+        w, u = x[:d], x[d]
+        if np.all(w >= -tolerance) and u >= np.max(points @ w) - 1e-7:
+            w = np.clip(w, 0.0, None)
+            w = w / w.sum()
+            if not any(np.allclose(w, f, atol=1e-7) for f in found):
+                found.append(w)
+    return np.asarray(found)
+
+
+def optimistic_value(w, asked, optimal) -> float:
+    """Vbar(w) (module docstring): `asked` [K, D] the weights asked so far, `optimal` [K]
+    the oracle's values there, w . v. Infinite where w is outside their convex hull."""
+    from scipy.optimize import linprog  # only this function needs it
+
+    asked = np.asarray(asked, np.float64)
+    result = linprog(
+        c=np.asarray(optimal, np.float64),
+        A_eq=np.r_[asked.T, np.ones((1, len(asked)))],
+        b_eq=np.r_[np.asarray(w, np.float64), 1.0],
+        bounds=[(0, None)] * len(asked),
+        method="highs",
+    )
+    return float(result.fun) if result.status == 0 else float("inf")
+
+
+def ols(
+    solve: Callable[[np.ndarray], np.ndarray],
+    num_features: int,
+    max_iterations: int = 100,
+    tolerance: float = 1e-6,
+) -> list[Step]:
+    """Optimistic linear support with the oracle `solve` (w [D] -> v [D]).
+
+    Returns the oracle's calls in order; their distinct v's are the library. Stops when no
+    corner weight's optimistic improvement exceeds `tolerance`, or after `max_iterations`
+    calls.
+    """
+    steps: list[Step] = []
+    queue = [(np.inf, tuple(e)) for e in np.eye(num_features)]
+    while queue and len(steps) < max_iterations:
+        queue.sort(key=lambda item: -item[0])
+        priority, w = queue.pop(0)
+        w = np.asarray(w)
+        steps.append(Step(w, np.asarray(solve(w), np.float64), priority))
+        if any(p == np.inf for p, _ in queue):
+            continue  # the extremes first: until then no hull holds every corner
+        queue = _corners_by_priority(steps, tolerance)
+    return steps
+
+
+def _corners_by_priority(steps: list[Step], tolerance: float) -> list[tuple[float, tuple]]:
+    values = np.asarray([s.v for s in steps])
+    asked = np.asarray([s.w for s in steps])
+    optimal = np.asarray([s.w @ s.v for s in steps])
+    queue = []
+    for w in corner_weights(values):
+        if any(np.allclose(w, a, atol=1e-7) for a in asked):
+            continue
+        improvement = optimistic_value(w, asked, optimal) - np.max(values @ w)
+        if improvement > tolerance:
+            queue.append((improvement, tuple(w)))
+    return queue
