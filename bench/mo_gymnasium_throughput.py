@@ -17,6 +17,7 @@ ports, at B = 1 and 64 (the jitted scan calling out to the host pool each step),
 
 from __future__ import annotations
 
+import itertools
 import os
 import statistics
 import time
@@ -46,6 +47,7 @@ _ENVS = flags.DEFINE_list("envs", list(IDS), "Environments to time.")
 _LOOP_STEPS = flags.DEFINE_integer("loop_steps", 20_000, "Steps per timed Python-loop repeat.")
 _VECTOR = flags.DEFINE_integer("vector", 64, "Environments in MO-Gymnasium's vector env.")
 _BRIDGE = flags.DEFINE_list("bridge_sizes", ["1", "64"], "Batch sizes of the bridge ([] none).")
+_WORKERS = flags.DEFINE_list("bridge_workers", ["0"], "The bridge's worker processes to time.")
 
 
 def time_loop(env_id: str, steps: int, repeats: int) -> list[float]:
@@ -104,15 +106,16 @@ def main(argv):
             f"| {name} | MO-Gymnasium, MOSyncVectorEnv x{_VECTOR.value} | {_fmt(vector)} | "
             f"{vector / loop:.2f}x | |"
         )
-        bridged = envs.make(host.PREFIX + IDS[name])
-        for batch in (int(s) for s in _BRIDGE.value):
+        for workers, batch in itertools.product(map(int, _WORKERS.value), map(int, _BRIDGE.value)):
+            bridged = envs.make(host.PREFIX + IDS[name], {"workers": workers})
             length = env.episode_length
             steps = max(1, _LOOP_STEPS.value // batch // length) * length
             rate = statistics.median(time_jax(batch, steps, repeats, bridged, params, seed=0)[0])
             overhead = 1e6 / rate - 1e6 / loop
-            print(f"  bridge B={batch}: {_fmt(rate)}/s, {overhead:+.1f} us a step", flush=True)
+            label = f"bridge, B={batch}" + (f", {workers} workers" if workers else "")
+            print(f"  {label}: {_fmt(rate)}/s, {overhead:+.1f} us a step", flush=True)
             lines.append(
-                f"| {name} | bridge, B={batch} | {_fmt(rate)} | {rate / loop:.2f}x | "
+                f"| {name} | {label} | {_fmt(rate)} | {rate / loop:.2f}x | "
                 f"overhead {overhead:+.1f} us a step |"
             )
         for batch in (int(s) for s in _SIZES.value):

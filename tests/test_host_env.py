@@ -63,6 +63,23 @@ def test_bridged_four_room_gives_the_native_transitions_for_the_same_actions(aut
     assert out_n.terminated[alive].sum() >= 3 and (out_n.done & ~out_n.terminated)[alive].any()
 
 
+def test_worker_processes_step_the_same_transitions():
+    # 3 x 2 slots over 2 processes; the second one-episode run reuses released environments
+    logits = jnp.log(jnp.array([0.1, 0.4, 0.4, 0.1]))
+    actions = jax.random.categorical(jax.random.key(4), logits, shape=(300, 3, 2))
+    workers, native = envs.make(BRIDGED, {"workers": 2}), envs.make("four_room")
+    for auto_reset in (True, False, False):
+        (obs_w, out_w), (obs_n, out_n) = (
+            play(workers, actions, auto_reset),
+            play(native, actions, auto_reset),
+        )
+        kept = np.ones(out_n.done.shape, bool)
+        if not auto_reset:
+            kept = np.cumsum(out_n.done, axis=0) - out_n.done == 0
+        for w, n in ((obs_w, obs_n), (out_w.phi, out_n.phi), (out_w.done, out_n.done)):
+            np.testing.assert_array_equal(w[kept], n[kept])
+
+
 def test_bridged_evaluation_of_a_policy_equals_the_native_one():
     def policy(obs, state):  # deterministic, and not constant: depends on the cell and shapes
         return (jnp.sum(obs * jnp.arange(obs.shape[-1]), -1).astype(jnp.int32) % 4), state

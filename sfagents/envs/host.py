@@ -16,10 +16,12 @@ What differs from a JAX environment (docs/environments.md):
   - Episodes start from seeds drawn from the JAX key (Gymnasium's `reset(seed=...)` for
     a slot's first episode; its own generator afterwards), so runs repeat exactly.
 
-The pool steps its environments one after another in the calling thread. A slot whose
-episode ended while nothing resets it (evaluation's one-episode loops) repeats its last
-observation with phi = 0, and once all slots of its batch have ended their environments
-return to the pool for the next batch.
+The pool steps its environments one after another in the calling thread, or, with
+`workers=N`, in N processes (slot s in worker s mod N; each batch step is sent to all of
+them at once, so they step side by side). A slot whose episode ended while nothing
+resets it (evaluation's one-episode loops) repeats its last observation with phi = 0,
+and once all slots of its batch have ended their environments are kept for the next
+batch's resets.
 """
 
 from __future__ import annotations
@@ -60,11 +62,14 @@ class MOGymnasium(base.Environment):
       episode_length: the time limit; 0 takes the registered `max_episode_steps`.
       make_kwargs: keyword arguments of `gymnasium.make`, as sorted (name, value) pairs
         (a dict is accepted).
+      workers: processes that step the environments (slot s in worker s mod workers),
+        each batch step split between them; 0 steps them in this process.
     """
 
     env_id: str
     episode_length: int = 0
     make_kwargs: tuple = ()
+    workers: int = 0
 
     host = True
 
@@ -86,6 +91,7 @@ class MOGymnasium(base.Environment):
                     )
                 object.__setattr__(self, "episode_length", int(limit))
             base.check_count("MOGymnasium", "episode_length", self.episode_length)
+            base.check_count("MOGymnasium", "workers", self.workers, minimum=0)
             space = probe.action_space
             if not hasattr(space, "n"):
                 base.fail(
@@ -121,7 +127,11 @@ class MOGymnasium(base.Environment):
 
     def spec(self) -> dict:
         """What `envs.make(PREFIX + env_id, ...)` takes back (the id is in the name)."""
-        return {"episode_length": self.episode_length, "make_kwargs": base._json(self.make_kwargs)}
+        return {
+            "episode_length": self.episode_length,
+            "make_kwargs": base._json(self.make_kwargs),
+            "workers": self.workers,
+        }
 
     def reset(self, key, params):
         raise TypeError(f"{PREFIX}{self.env_id} runs in batches: use sfagents.envs.wrappers")
@@ -185,47 +195,124 @@ def _make(env_id: str, episode_length: int, make_kwargs: tuple):
         base.fail("MOGymnasium", "name", PREFIX + env_id, f"gymnasium.make failed: {message}")
 
 
+class _Envs:
+    """Gymnasium environments by slot number, stepped one after another: the pool's own
+    (`workers=0`) or one worker process's."""
+
+    def __init__(self, env_id: str, episode_length: int, make_kwargs: tuple, obs_shape: tuple):
+        self.make = lambda: _make(env_id, episode_length, make_kwargs)
+        self.obs_shape = obs_shape
+        self.envs: dict[int, object] = {}
+        self.free: list = []  # environments of released slots, for the next resets
+
+    def _obs(self, obs) -> np.ndarray:
+        return np.asarray(obs, np.float32).reshape(self.obs_shape)
+
+    def reset(self, slots: list[int], seeds: list[int]) -> np.ndarray:
+        obs = np.empty((len(slots), *self.obs_shape), np.float32)
+        for i, (slot, seed) in enumerate(zip(slots, seeds, strict=True)):
+            env = self.envs[slot] = self.free.pop() if self.free else self.make()
+            obs[i] = self._obs(env.reset(seed=seed)[0])
+        return obs
+
+    def step(self, slots: list[int], actions: list[int], auto_reset: bool):
+        """(obs_tp1, next_obs, phi, terminated, truncated) of the slots, each [n, ...]."""
+        n = len(slots)
+        obs_tp1 = np.empty((n, *self.obs_shape), np.float32)
+        next_obs = np.empty_like(obs_tp1)
+        phi, terminated, truncated = [], np.zeros(n, bool), np.zeros(n, bool)
+        for i, (slot, action) in enumerate(zip(slots, actions, strict=True)):
+            env = self.envs[slot]
+            obs, reward, terminated[i], truncated[i], _ = env.step(action)
+            obs_tp1[i] = next_obs[i] = self._obs(obs)
+            phi.append(reward)
+            if auto_reset and (terminated[i] or truncated[i]):
+                next_obs[i] = self._obs(env.reset()[0])
+        return obs_tp1, next_obs, np.asarray(phi, np.float32), terminated, truncated
+
+    def release(self, slots: list[int]) -> None:
+        self.free.extend(self.envs.pop(slot) for slot in slots)
+
+
+def _serve(connection, args: tuple) -> None:
+    """A worker process: `_Envs(*args)`, whose methods the pool calls over `connection`."""
+    envs = _Envs(*args)
+    while (message := connection.recv()) is not None:
+        method, call_args = message
+        try:
+            connection.send((True, getattr(envs, method)(*call_args)))
+        except Exception as error:  # noqa: BLE001 - reported in the pool's process
+            connection.send((False, f"{type(error).__name__}: {error}"))
+
+
 class _Slot:
-    """One Gymnasium environment and what the pool knows of its episode."""
+    """What the pool knows of one slot's episode (its environment lives in `_Envs`)."""
 
-    __slots__ = ("env", "tick", "obs", "ended", "batch")
+    __slots__ = ("tick", "obs", "ended", "batch")
 
-    def __init__(self, env, batch: int):
-        self.env, self.tick, self.obs, self.ended, self.batch = env, 0, None, None, batch
+    def __init__(self, batch: int):
+        self.tick, self.obs, self.ended, self.batch = 0, None, None, batch
 
 
 class _Pool:
-    """The Gymnasium environments of one `MOGymnasium`, by slot number (host side)."""
+    """The slots of one `MOGymnasium` (host side): their step counts and episode ends here,
+    their environments in `workers` processes (slot s in worker s mod workers) or, with
+    none, in this one."""
 
     def __init__(self, env: MOGymnasium):
         self.spec = env
+        args = (env.env_id, env.episode_length, env.make_kwargs, env.obs_shape)
+        self.local = None if env.workers else _Envs(*args)
+        self.connections = []
+        if env.workers:
+            import multiprocessing  # spawned: the workers start no JAX backend
+
+            context = multiprocessing.get_context("spawn")
+            for _ in range(env.workers):
+                ours, theirs = context.Pipe()
+                context.Process(target=_serve, args=(theirs, args), daemon=True).start()
+                self.connections.append(ours)
         self.slots: dict[int, _Slot] = {}
-        self.free: list = []  # Gymnasium environments of finished batches
-        self.batches: dict[int, list[_Slot]] = {}
+        self.batches: dict[int, list[int]] = {}
         self.live: dict[int, int] = {}  # batch -> its slots whose episodes have not ended
         self.next_slot = 0
         self.next_batch = 0
         self.lock = threading.Lock()
 
-    def _obs(self, obs) -> np.ndarray:
-        return np.asarray(obs, np.float32).reshape(self.spec.obs_shape)
+    def _call(self, method: str, slots: list[int], *columns: list, extra: tuple = ()) -> list:
+        """`_Envs.method` over the slots, split by worker; the results of each in order:
+        [(positions in `slots`, result)]."""
+        if not slots:
+            return []
+        if self.local is not None:
+            return [(list(range(len(slots))), getattr(self.local, method)(slots, *columns, *extra))]
+        parts = {}
+        for i, slot in enumerate(slots):
+            parts.setdefault(slot % len(self.connections), []).append(i)
+        for worker, positions in parts.items():
+            picked = [[column[i] for i in positions] for column in (slots, *columns)]
+            self.connections[worker].send((method, (*picked, *extra)))
+        out = []
+        for worker, positions in parts.items():
+            ok, result = self.connections[worker].recv()
+            if not ok:
+                raise HostError(f"{PREFIX}{self.spec.env_id}: a worker failed: {result}")
+            out.append((positions, result))
+        return out
 
     def reset(self, seeds: np.ndarray):
         with self.lock:
             batch, self.next_batch = self.next_batch, self.next_batch + 1
             start, self.next_slot = self.next_slot, self.next_slot + len(seeds)
+            numbers = list(range(start, start + len(seeds)))
             obs = np.empty((len(seeds), *self.spec.obs_shape), np.float32)
-            for i, seed in enumerate(np.asarray(seeds).tolist()):
-                env = (
-                    self.free.pop()
-                    if self.free
-                    else _make(self.spec.env_id, self.spec.episode_length, self.spec.make_kwargs)
-                )
-                slot = self.slots[start + i] = _Slot(env, batch)
-                slot.obs = obs[i] = self._obs(env.reset(seed=seed)[0])
-            self.batches[batch] = [self.slots[start + i] for i in range(len(seeds))]
+            for positions, part in self._call("reset", numbers, np.asarray(seeds).tolist()):
+                obs[positions] = part
+            for number in numbers:
+                self.slots[number] = _Slot(batch)
+            self.batches[batch] = numbers
             self.live[batch] = len(seeds)
-            return obs, np.arange(start, start + len(seeds), dtype=np.int32)
+            return obs, np.asarray(numbers, np.int32)
 
     def step_reset(self, slots, ticks, actions):
         return self._step(slots, ticks, actions, auto_reset=True)
@@ -242,21 +329,25 @@ class _Pool:
         truncated = np.zeros(size, bool)
         rows = zip(*(np.asarray(a).tolist() for a in (slots, ticks, actions)), strict=True)
         with self.lock:
+            stepped, numbers, moves = [], [], []
             for i, (number, tick, action) in enumerate(rows):
                 slot = self._slot(number, tick)
                 slot.tick += 1
                 if slot.ended is not None:  # ended, not reset: repeat the last step, phi = 0
                     obs_tp1[i] = next_obs[i] = slot.obs
                     terminated[i], truncated[i] = slot.ended
-                    continue
-                obs, reward, terminated[i], truncated[i], _ = slot.env.step(action)
-                obs_tp1[i] = next_obs[i] = slot.obs = self._obs(obs)
-                phi[i] = reward
-                if terminated[i] or truncated[i]:
-                    if auto_reset:
-                        next_obs[i] = slot.obs = self._obs(slot.env.reset()[0])
-                    else:
-                        slot.ended = (terminated[i], truncated[i])
+                else:
+                    stepped.append(i)
+                    numbers.append(number)
+                    moves.append(action)
+            for positions, part in self._call("step", numbers, moves, extra=(auto_reset,)):
+                at = [stepped[p] for p in positions]
+                obs_tp1[at], next_obs[at], phi[at], terminated[at], truncated[at] = part
+            if not auto_reset:
+                for i, number in zip(stepped, numbers, strict=True):
+                    if terminated[i] or truncated[i]:
+                        slot = self.slots[number]
+                        slot.obs, slot.ended = obs_tp1[i], (terminated[i], truncated[i])
                         self._release(slot)
         return obs_tp1, next_obs, phi, terminated, truncated
 
@@ -276,13 +367,11 @@ class _Pool:
         return slot
 
     def _release(self, slot: _Slot) -> None:
-        """Returns a batch's environments to the pool once all its episodes have ended."""
+        """Returns a batch's environments for reuse once all its episodes have ended."""
         self.live[slot.batch] -= 1
         if self.live[slot.batch] == 0:
             del self.live[slot.batch]
-            for s in self.batches.pop(slot.batch):
-                self.free.append(s.env)
-                s.env = None
+            self._call("release", self.batches.pop(slot.batch))
 
 
 _POOLS: dict[MOGymnasium, _Pool] = {}
