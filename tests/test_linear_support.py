@@ -78,3 +78,53 @@ def test_ols_over_a_hidden_set_of_points_finds_its_convex_coverage_set(seed):
     final = np.asarray([s.v for s in steps])
     for w in ls.corner_weights(final):
         assert np.max(points @ w) <= np.max(final @ w) + 1e-9
+
+
+def exact_gpi(env, table, gamma):
+    """An exact oracle that also keeps each policy's psi(s, a) [S, A, D], and the value of
+    GPI over the policies found so far, by following GPI's actions from the start."""
+    keep = gamma * (1.0 - np.asarray(table.terminated, np.float64))
+    phi, nxt = np.asarray(table.phi, np.float64), np.asarray(table.next_index)
+    start = int(table.starts[0])
+    psis = []
+
+    def solve(w):
+        psi = np.asarray(exact.solve(table, w, gamma, env.episode_length).psi, np.float64)
+        psis.append(phi + keep[..., None] * psi[nxt])  # [S, A, D]
+        return psis[-1][start, np.argmax(psis[-1][start] @ w)]
+
+    def gpi_value(w, steps):
+        q = np.max(np.stack([p @ w for p in psis[: len(steps)]]), axis=0)  # [S, A]
+        state, discount, total = start, 1.0, np.zeros(phi.shape[-1])
+        for _ in range(env.episode_length):
+            action = int(np.argmax(q[state]))
+            total += discount * phi[state, action]
+            if table.terminated[state, action]:
+                break
+            discount *= gamma
+            state = int(nxt[state, action])
+        return float(total @ w)
+
+    return solve, gpi_value
+
+
+@pytest.mark.parametrize("name", ["concave", "convex"])
+def test_gpi_ls_with_exact_gpi_finds_optimal_policies_and_never_a_negative_priority(name):
+    gamma = 0.95
+    env = deep_sea_treasure.DeepSeaTreasure(map=name)
+    table = exact.tabulate(env)
+    solve, gpi_value = exact_gpi(env, table, gamma)
+    steps = ls.ols(solve, env.num_features, priority=ls.gpi_improvement(gpi_value))
+    front = np.asarray(env.pareto_front(gamma))
+    ccs = front[morl_metrics.convex_coverage_set(front)]
+    found = np.asarray([s.v for s in steps])
+    # every call returns a policy optimal for its w, so the set is on the optimal surface
+    for s in steps:
+        assert s.w @ s.v == pytest.approx(np.max(front @ s.w), abs=1e-4)
+    weights = morl_metrics.simplex_lattice(2, 100)
+    assert morl_metrics.expected_utility(found, weights) <= (
+        morl_metrics.expected_utility(ccs, weights) + 1e-6
+    )
+    # GPI is never worse than the best policy it combines (the GPI theorem)
+    assert all(s.priority >= -1e-9 for s in steps)
+    assert same_rows(found[:2], [ccs[-1], ccs[0]])  # the extremes: most treasure, least time

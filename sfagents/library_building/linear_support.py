@@ -15,7 +15,9 @@ so Vbar(w) - V_S(w) bounds what a new policy can add there. With an exact oracle
 stops with the convex coverage set once no corner can improve (`tolerance`).
 
 `solve(w) -> v` is the oracle: the exact solver of a tabular environment
-(`envs/exact.py`), or the SFs learned for w (SFOLS).
+(`envs/exact.py`), or the SFs learned for w (SFOLS). GPI-LS (Alegre et al., AAMAS 2023)
+is the same loop with another priority: the improvement GPI over the library so far
+promises at the corner (`gpi_improvement`).
 """
 
 from __future__ import annotations
@@ -81,40 +83,60 @@ def optimistic_value(w, asked, optimal) -> float:
     return float(result.fun) if result.status == 0 else float("inf")
 
 
+Priority = Callable[[np.ndarray, list[Step]], float]
+
+
+def optimistic_improvement(w: np.ndarray, steps: list[Step]) -> float:
+    """OLS's priority of the corner w: Vbar(w) - V_S(w) over the calls so far."""
+    asked = np.asarray([s.w for s in steps])
+    optimal = np.asarray([s.w @ s.v for s in steps])
+    return optimistic_value(w, asked, optimal) - np.max(np.asarray([s.v for s in steps]) @ w)
+
+
+def gpi_improvement(gpi_value: Callable[[np.ndarray, list[Step]], float]) -> Priority:
+    """GPI-LS's priority (Alegre et al., AAMAS 2023): how much more than V_S(w) the GPI
+    policy over the library so far earns at w, `gpi_value(w, steps)` (from the learned SFs,
+    or exact). By the GPI theorem it is >= 0; 0 where GPI cannot improve on the library."""
+
+    def priority(w: np.ndarray, steps: list[Step]) -> float:
+        return gpi_value(w, steps) - np.max(np.asarray([s.v for s in steps]) @ w)
+
+    return priority
+
+
 def ols(
     solve: Callable[[np.ndarray], np.ndarray],
     num_features: int,
     max_iterations: int = 100,
     tolerance: float = 1e-6,
+    priority: Priority = optimistic_improvement,
 ) -> list[Step]:
-    """Optimistic linear support with the oracle `solve` (w [D] -> v [D]).
+    """Linear support with the oracle `solve` (w [D] -> v [D]): OLS with the default
+    `priority`, GPI-LS with `gpi_improvement(...)`.
 
     Returns the oracle's calls in order; their distinct v's are the library. Stops when no
-    corner weight's optimistic improvement exceeds `tolerance`, or after `max_iterations`
-    calls.
+    corner weight's priority exceeds `tolerance`, or after `max_iterations` calls.
     """
     steps: list[Step] = []
     queue = [(np.inf, tuple(e)) for e in np.eye(num_features)]
     while queue and len(steps) < max_iterations:
         queue.sort(key=lambda item: -item[0])
-        priority, w = queue.pop(0)
+        gain, w = queue.pop(0)
         w = np.asarray(w)
-        steps.append(Step(w, np.asarray(solve(w), np.float64), priority))
+        steps.append(Step(w, np.asarray(solve(w), np.float64), gain))
         if any(p == np.inf for p, _ in queue):
             continue  # the extremes first: until then no hull holds every corner
-        queue = _corners_by_priority(steps, tolerance)
+        queue = _corners_by_priority(steps, tolerance, priority)
     return steps
 
 
-def _corners_by_priority(steps: list[Step], tolerance: float) -> list[tuple[float, tuple]]:
-    values = np.asarray([s.v for s in steps])
+def _corners_by_priority(steps: list[Step], tolerance: float, priority: Priority) -> list:
     asked = np.asarray([s.w for s in steps])
-    optimal = np.asarray([s.w @ s.v for s in steps])
     queue = []
-    for w in corner_weights(values):
+    for w in corner_weights(np.asarray([s.v for s in steps])):
         if any(np.allclose(w, a, atol=1e-7) for a in asked):
             continue
-        improvement = optimistic_value(w, asked, optimal) - np.max(values @ w)
-        if improvement > tolerance:
-            queue.append((improvement, tuple(w)))
+        gain = priority(w, steps)
+        if gain > tolerance:
+            queue.append((gain, tuple(w)))
     return queue
