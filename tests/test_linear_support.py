@@ -128,3 +128,10 @@ def test_gpi_ls_with_exact_gpi_finds_optimal_policies_and_never_a_negative_prior
     # GPI is never worse than the best policy it combines (the GPI theorem)
     assert all(s.priority >= -1e-9 for s in steps)
     assert same_rows(found[:2], [ccs[-1], ccs[0]])  # the extremes: most treasure, least time
+
+
+def test_exact_ccs_is_the_fronts_convex_coverage_set():
+    env = deep_sea_treasure.DeepSeaTreasure(map="convex")
+    front = np.asarray(env.pareto_front(0.9))
+    found = np.unique(np.round([s.v for s in ls.exact_ccs(env, 0.9)], 5), axis=0)
+    assert same_rows(found, front[morl_metrics.convex_coverage_set(front)])

@@ -140,3 +140,21 @@ def _corners_by_priority(steps: list[Step], tolerance: float, priority: Priority
         if gain > tolerance:
             queue.append((gain, tuple(w)))
     return queue
+
+
+def exact_ccs(env, gamma: float, max_iterations: int = 1000) -> list[Step]:
+    """OLS with the exact solver of a tabular environment (`envs/exact.py`) as its oracle:
+    the calls, whose distinct v's are the environment's convex coverage set at `gamma`
+    over its time limit (each v the value vector from the start, the mean over start
+    states)."""
+    import jax.numpy as jnp
+
+    from sfagents.envs import exact
+
+    table = exact.tabulate(env)
+
+    def solve(w):
+        psi = exact.solve(table, w, gamma, env.episode_length).psi
+        return np.asarray(jnp.mean(psi[table.starts], axis=0), np.float64)
+
+    return ols(solve, env.num_features, max_iterations=max_iterations)
