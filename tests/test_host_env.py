@@ -149,6 +149,8 @@ def test_sf_training_through_the_bridge_equals_the_port_and_resumes_on_fresh_epi
     [
         ("mo_gymnasium:no-such-env-v0", {}, "env.name='mo_gymnasium:no-such-env-v0' is invalid"),
         ("mo_gymnasium:mo-mountaincarcontinuous-v0", {}, "needs discrete actions"),
+        ("mo_gymnasium:breakable-bottles-v0", {}, "needs array observations"),
+        ("mo_gymnasium:fruit-tree-v0", {}, "registers no max_episode_steps"),
         ("mo_gymnasium:", {}, "env.name='mo_gymnasium:' is invalid"),
         (BRIDGED, {"episode_length": -3}, "env.kwargs.episode_length=-3 is invalid"),
     ],

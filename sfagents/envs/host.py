@@ -108,7 +108,13 @@ class MOGymnasium(base.Environment):
                     PREFIX + self.env_id,
                     "needs a vector reward (an MO-Gymnasium reward_space of shape [D])",
                 )
-            shape = tuple(probe.observation_space.shape or (1,))
+            observation = probe.observation_space
+            if observation.shape is None:  # Dict, Tuple, ...: no array observation
+                base.fail(
+                    "MOGymnasium", "name", PREFIX + self.env_id,
+                    f"needs array observations, and its observation space is {observation}",
+                )  # fmt: skip
+            shape = tuple(observation.shape or (1,))
         finally:
             probe.close()
         object.__setattr__(self, "_sizes", (int(space.n), int(reward_space.shape[0]), shape))
