@@ -5,6 +5,7 @@ Shapes: psi [..., P, A, D] (policies, actions, features), w [D] or [..., D].
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 
@@ -18,6 +19,9 @@ def gpe(psi: jax.Array, w: jax.Array) -> jax.Array:
     Returns:
       q: [..., P, A].
     """
+    chex.assert_rank(psi, set(range(3, 10)))  # [..., P, A, D]
+    chex.assert_rank(w, {1, psi.ndim - 2})
+    chex.assert_axis_dimension(w, -1, psi.shape[-1])
     return jnp.einsum("...pad,...d->...pa", psi, w)
 
 

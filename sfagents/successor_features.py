@@ -7,6 +7,7 @@ The SFs of a policy satisfy a Bellman equation with the features as rewards
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 
@@ -24,6 +25,9 @@ def sf_td_error(
     Returns:
       delta: [D].
     """
+    chex.assert_rank([psi_tm1, a_tm1, phi_t, psi_t, a_t, gamma], [2, 0, 1, 2, 0, 0])
+    chex.assert_equal_shape([psi_tm1, psi_t])
+    chex.assert_shape(phi_t, psi_tm1.shape[1:])
     target = phi_t + gamma * jax.lax.stop_gradient(psi_t[a_t])
     return target - psi_tm1[a_tm1]
 
@@ -39,6 +43,7 @@ def sf_control_td_error(
     Returns:
       delta: [D].
     """
+    chex.assert_shape(w, psi_t.shape[1:])
     a_t = jnp.argmax(psi_t @ w)
     return sf_td_error(psi_tm1, a_tm1, phi_t, psi_t, a_t, gamma)
 

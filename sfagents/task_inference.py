@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 
@@ -28,7 +29,13 @@ def init_online(key: jax.Array, num_features: int) -> jax.Array:
 
 def regression_loss(w: jax.Array, phi: jax.Array, r: jax.Array) -> jax.Array:
     """Sum over the batch of (w . phi - r)^2; phi [B, D], r [B] (paper Exp. 9, p = 2)."""
+    _check_batch(phi, r, w.shape[0])
     return jnp.sum((phi @ w - r) ** 2)
+
+
+def _check_batch(phi: jax.Array, r: jax.Array, num_features: int) -> None:
+    chex.assert_rank([phi, r], [2, 1])
+    chex.assert_shape(phi, (r.shape[0], num_features))
 
 
 class Statistics(NamedTuple):
@@ -49,6 +56,7 @@ def init_statistics(num_features: int) -> Statistics:
 
 def accumulate(stats: Statistics, phi: jax.Array, r: jax.Array) -> Statistics:
     """Adds a batch, phi [B, D] and r [B], to the statistics."""
+    _check_batch(phi, r, stats.phi_r.shape[0])
     return Statistics(phi_phi=stats.phi_phi + phi.T @ phi, phi_r=stats.phi_r + phi.T @ r)
 
 

@@ -13,12 +13,13 @@ float64 numpy from the definitions, never from the code under test:
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sfagents import gpi, networks, successor_features
+from sfagents import gpi, networks, successor_features, task_inference
 from sfagents.agents import sf
 from sfagents.envs.scavenger import Scavenger
 from sfagents.types import Transition
@@ -528,3 +529,49 @@ def test_sf_agent_draws_its_policy_once_per_episode_and_keeps_it():
     starts = episodes[:, 0]  # [3, E]
     assert set(np.unique(starts)) == {0, 1, 2}
     assert (starts[1:] != starts[:-1]).mean() > 0.4  # 2/3 expected for fresh draws
+
+
+# -- shapes asserted with chex, and the functions under chex's variants ----------------------
+
+
+class ChexVariants(chex.TestCase):
+    """The per-example math under jit and without it (`chex.variants`): the same numbers,
+    and a wrong shape is refused at trace time, naming the assertion."""
+
+    @chex.variants(with_jit=True, without_jit=True)
+    def test_sf_td_errors(self):
+        td = self.variant(successor_features.sf_td_error)
+        delta = td(f32(PSI_TM1), 1, f32(PHI), f32(PSI_T), 2, GAMMA)
+        np.testing.assert_allclose(delta, [0.5 - 0.9 - 3.0, -1.0 + 2.7 - 4.0], rtol=1e-6)
+        control = self.variant(successor_features.sf_control_td_error)
+        np.testing.assert_allclose(
+            control(f32(PSI_TM1), 1, f32(PHI), f32(PSI_T), f32([0.0, 1.0]), GAMMA), delta
+        )
+        with pytest.raises(AssertionError, match="assert_shape"):
+            td(f32(PSI_TM1), 1, f32([0.5, -1.0, 2.0]), f32(PSI_T), 2, GAMMA)  # phi [3], D = 2
+        with pytest.raises(AssertionError, match="assert_rank"):
+            td(f32(PSI_TM1), jnp.array([1]), f32(PHI), f32(PSI_T), 2, GAMMA)  # a_tm1 [1]
+
+    @chex.variants(with_jit=True, without_jit=True)
+    def test_gpe_and_gpi(self):
+        psi = f32(np.arange(2 * 3 * 2).reshape(2, 3, 2))  # [P, A, D]
+        w = f32([1.0, -1.0])
+        q = self.variant(gpi.gpe)(psi, w)
+        np.testing.assert_allclose(q, np.einsum("pad,d->pa", np.asarray(psi), np.asarray(w)))
+        batched = self.variant(gpi.gpe)(jnp.stack([psi, 2 * psi]), jnp.stack([w, -w]))
+        np.testing.assert_allclose(batched[1], -2 * q)
+        assert int(self.variant(gpi.gpi_action)(psi, f32([0.0, 1.0]))) == 2
+        with pytest.raises(AssertionError, match="assert_axis_dimension"):
+            self.variant(gpi.gpe)(psi, f32([1.0, 0.0, 0.0]))
+        with pytest.raises(AssertionError, match="assert_rank"):
+            self.variant(gpi.gpe)(psi[0], w)  # [A, D]: no policy axis
+
+    @chex.variants(with_jit=True, without_jit=True)
+    def test_task_inference_batches(self):
+        phi, r = f32([[1.0, 0.0], [0.0, 2.0]]), f32([1.0, 4.0])
+        loss = self.variant(task_inference.regression_loss)(f32([1.0, 2.0]), phi, r)
+        assert float(loss) == 0.0
+        stats = self.variant(task_inference.accumulate)(task_inference.init_statistics(2), phi, r)
+        np.testing.assert_allclose(task_inference.solve(stats), [1.0, 2.0], rtol=1e-4)
+        with pytest.raises(AssertionError, match="assert_shape"):
+            self.variant(task_inference.regression_loss)(f32([1.0, 2.0]), phi, f32([1.0]))
