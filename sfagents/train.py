@@ -21,6 +21,7 @@ import tqdm
 
 from sfagents import agents, checkpointing, metrics, parallel
 from sfagents.config import Settings
+from sfagents.envs.base import is_host
 from sfagents.trainer import Trainer, TrainState
 
 # -- the run -------------------------------------------------------------------------------
@@ -165,7 +166,7 @@ def _fresh_host_episodes(s: Settings, restored: TrainState, fresh: TrainState) -
     """The restored state; for a bridged environment (`envs/host.py`), whose episodes are
     host state that no checkpoint holds, with the fresh state's new episodes in place of
     the actor's (the resumed run then differs from an uninterrupted one; docs/environments.md)."""
-    if not getattr(s.env, "host", False):
+    if not is_host(s.env):
         return restored
     actor = restored.seeds.actor._replace(env=fresh.seeds.actor.env)
     return restored._replace(seeds=restored.seeds._replace(actor=actor))

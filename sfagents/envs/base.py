@@ -77,6 +77,9 @@ class Environment:
         buffers may store observations (Scavenger's 0/1 images: uint8); float32 by default.
       max_feature_steps: the most steps of one episode whose phi is nonzero, a bound that
         sizes buffers of such steps (feature learning); `episode_length` by default.
+      host: True for an environment stepped on the host in batches (`envs/host.py`),
+        which `envs/wrappers.py` routes to its `reset_batch` and `step_batch`; False by
+        default.
 
     Optional: `observe(state) -> obs`, the observation of a state, lets batched code draw
     the observations of many stored states in one pass (feature learning's data).
@@ -88,6 +91,7 @@ class Environment:
     obs_shape: tuple[int, ...]
     fixed_horizon: bool = False
     step_uses_key: bool = True
+    host: bool = False
     obs_dtype = jnp.float32
 
     @property
@@ -123,6 +127,12 @@ class Environment:
     def spec(self) -> dict:
         """The constructor's keyword arguments, as JSON data (saved with a library)."""
         return {f.name: _json(getattr(self, f.name)) for f in dataclasses.fields(self) if f.init}
+
+
+def is_host(env) -> bool:
+    """Whether `env` is stepped on the host (`Environment.host`; an environment that does
+    not subclass `Environment` is not)."""
+    return getattr(env, "host", False)
 
 
 def fail(owner: str, field: str, value, allowed: str):

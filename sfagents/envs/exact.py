@@ -66,11 +66,10 @@ def is_tabular(env: Environment) -> bool:
 
 
 def _check_tabular(env: Environment) -> None:
-    needed = NEEDED
     if not is_tabular(env):
         raise ValueError(
             f"env={type(env).__name__} is not tabular: the exact solver needs "
-            f"{', '.join(needed)} and a deterministic step (step_uses_key False)"
+            f"{', '.join(NEEDED)} and a deterministic step (step_uses_key False)"
         )
 
 

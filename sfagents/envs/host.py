@@ -27,6 +27,7 @@ batch's resets.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 from typing import NamedTuple
 
@@ -71,7 +72,7 @@ class MOGymnasium(base.Environment):
     make_kwargs: tuple = ()
     workers: int = 0
 
-    host = True
+    host = True  # `base.Environment.host`: wrappers route it to the batched interface
 
     def __post_init__(self):
         kwargs = self.make_kwargs
@@ -84,36 +85,21 @@ class MOGymnasium(base.Environment):
                 limit = getattr(probe.spec, "max_episode_steps", None)
                 if not limit:
                     base.fail(
-                        "MOGymnasium",
-                        "episode_length",
-                        0,
+                        "MOGymnasium", "episode_length", 0,
                         f"{self.env_id!r} registers no max_episode_steps; give a time limit >= 1",
-                    )
+                    )  # fmt: skip
                 object.__setattr__(self, "episode_length", int(limit))
             base.check_count("MOGymnasium", "episode_length", self.episode_length)
             base.check_count("MOGymnasium", "workers", self.workers, minimum=0)
             space = probe.action_space
             if not hasattr(space, "n"):
-                base.fail(
-                    "MOGymnasium",
-                    "name",
-                    PREFIX + self.env_id,
-                    f"needs discrete actions, and its action space is {space}",
-                )
+                _refuse(self.env_id, f"needs discrete actions, and its action space is {space}")
             reward_space = getattr(probe.unwrapped, "reward_space", None)
             if reward_space is None or len(reward_space.shape) != 1:
-                base.fail(
-                    "MOGymnasium",
-                    "name",
-                    PREFIX + self.env_id,
-                    "needs a vector reward (an MO-Gymnasium reward_space of shape [D])",
-                )
+                _refuse(self.env_id, "needs a vector reward (a reward_space of shape [D])")
             observation = probe.observation_space
             if observation.shape is None:  # Dict, Tuple, ...: no array observation
-                base.fail(
-                    "MOGymnasium", "name", PREFIX + self.env_id,
-                    f"needs array observations, and its observation space is {observation}",
-                )  # fmt: skip
+                _refuse(self.env_id, f"needs array observations, not {observation}")
             shape = tuple(observation.shape or (1,))
         finally:
             probe.close()
@@ -170,7 +156,7 @@ class MOGymnasium(base.Environment):
             flag,
             flag,
         )
-        call = _pool(self).step_reset if auto_reset else _pool(self).step
+        call = functools.partial(_pool(self).step, auto_reset=auto_reset)
         obs_tp1, next_obs, phi, terminated, truncated = io_callback(
             call, shapes, state.slot, state.tick, action.astype(jnp.int32)
         )
@@ -179,12 +165,13 @@ class MOGymnasium(base.Environment):
 
 def from_name(name: str):
     """The factory of a `mo_gymnasium:<env-id>` name (`envs.resolve`)."""
-    env_id = name[len(PREFIX) :]
+    return functools.partial(MOGymnasium, name[len(PREFIX) :])
 
-    def factory(**kwargs) -> MOGymnasium:
-        return MOGymnasium(env_id=env_id, **kwargs)
 
-    return factory
+def _refuse(env_id: str, allowed: str):
+    """The one-line error of an environment the bridge cannot run (`envs.make` anchors it
+    on `env.name`)."""
+    base.fail("MOGymnasium", "name", PREFIX + env_id, allowed)
 
 
 def _make(env_id: str, episode_length: int, make_kwargs: tuple):
@@ -192,13 +179,13 @@ def _make(env_id: str, episode_length: int, make_kwargs: tuple):
         import gymnasium
         import mo_gymnasium  # noqa: F401  (registers the MO-Gymnasium ids)
     except ImportError as error:
-        base.fail("MOGymnasium", "name", PREFIX + env_id, f"needs mo-gymnasium installed ({error})")
+        _refuse(env_id, f"needs mo-gymnasium installed ({error})")
     extra = {"max_episode_steps": episode_length} if episode_length else {}
     try:
         return gymnasium.make(env_id, disable_env_checker=True, **extra, **dict(make_kwargs))
     except Exception as error:  # gymnasium's own errors name the id or the argument
         message = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
-        base.fail("MOGymnasium", "name", PREFIX + env_id, f"gymnasium.make failed: {message}")
+        _refuse(env_id, f"gymnasium.make failed: {message}")
 
 
 class _Envs:
@@ -320,13 +307,7 @@ class _Pool:
             self.live[batch] = len(seeds)
             return obs, np.asarray(numbers, np.int32)
 
-    def step_reset(self, slots, ticks, actions):
-        return self._step(slots, ticks, actions, auto_reset=True)
-
-    def step(self, slots, ticks, actions):
-        return self._step(slots, ticks, actions, auto_reset=False)
-
-    def _step(self, slots, ticks, actions, auto_reset: bool):
+    def step(self, slots, ticks, actions, auto_reset: bool):
         size = len(slots)
         obs_tp1 = np.empty((size, *self.spec.obs_shape), np.float32)
         next_obs = np.empty_like(obs_tp1)

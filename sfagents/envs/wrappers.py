@@ -19,7 +19,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from sfagents.envs.base import Environment, EnvParams, PyTree
+from sfagents.envs.base import Environment, EnvParams, PyTree, is_host
 
 
 class VecState(NamedTuple):
@@ -69,12 +69,13 @@ def reset(
 ) -> VecState:
     """Fresh episodes for a batch of environments of shape `batch_shape` (e.g. (E,))."""
     size = math.prod(batch_shape)
-    if getattr(env, "host", False):  # stepped on the host in batches (`envs/host.py`)
-        obs, state = env.reset_batch(key, size)
-        obs, state = jax.tree.map(lambda x: x.reshape(*batch_shape, *x.shape[1:]), (obs, state))
-        return VecState(env=state, obs=obs, episode_return=jnp.zeros(batch_shape, jnp.float32))
-    keys = jax.random.split(key, size).reshape(*batch_shape, *key.shape)
-    obs, state = _batched(lambda k: env.reset(k, params), len(batch_shape))(keys)
+    if is_host(env):  # stepped on the host in batches (`envs/host.py`)
+        obs, state = jax.tree.map(
+            lambda x: x.reshape(*batch_shape, *x.shape[1:]), env.reset_batch(key, size)
+        )
+    else:
+        keys = jax.random.split(key, size).reshape(*batch_shape, *key.shape)
+        obs, state = _batched(lambda k: env.reset(k, params), len(batch_shape))(keys)
     return VecState(env=state, obs=obs, episode_return=jnp.zeros(batch_shape, jnp.float32))
 
 
@@ -106,7 +107,7 @@ def step(
     """
     batch_shape = action.shape
     ndim = len(batch_shape)
-    if getattr(env, "host", False):
+    if is_host(env):
         return _host_step(state, action, env, params, auto_reset)
     key_step, key_reset = jax.random.split(key)
     size = math.prod(batch_shape)
