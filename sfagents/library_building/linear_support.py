@@ -42,28 +42,27 @@ def corner_weights(values, tolerance: float = 1e-9) -> np.ndarray:
     """The vertices of V_S(w) = max_i w . v_i over the simplex: [M, D], extremes included.
 
     A vertex of {(w, u) : u >= w . v_i for all i, w >= 0, sum w = 1} makes D of those
-    inequalities tight; every choice of D of them is solved with sum w = 1, and the
-    solutions that satisfy all of them are kept, once each.
+    inequalities tight; every choice of D of them is solved with sum w = 1 (all choices in
+    one batched solve), and the solutions that satisfy all of them are kept, once each.
     """
     points = np.asarray(values, np.float64)
     d = points.shape[1]
     # constraint rows over (w [D], u): planes w . v_i - u = 0, facets w_j = 0
-    planes = np.c_[points, -np.ones(len(points))]
-    facets = np.c_[np.eye(d), np.zeros(d)]
-    rows = np.r_[planes, facets]
-    simplex = np.r_[np.ones(d), 0.0]
+    rows = np.r_[np.c_[points, -np.ones(len(points))], np.c_[np.eye(d), np.zeros(d)]]
+    chosen = np.asarray(list(itertools.combinations(range(len(rows)), d)))  # [M, D]
+    systems = np.concatenate(  # each choice with sum w = 1: [M, D + 1, D + 1]
+        [rows[chosen], np.broadcast_to(np.r_[np.ones(d), 0.0], (len(chosen), 1, d + 1))], axis=1
+    )
+    systems = systems[np.abs(np.linalg.det(systems)) >= 1e-12]
+    rhs = np.broadcast_to(np.r_[np.zeros(d), 1.0], (len(systems), d + 1))
+    x = np.linalg.solve(systems, rhs[..., None])[..., 0]
+    w, u = x[:, :d], x[:, d]
+    feasible = np.all(w >= -tolerance, axis=1) & (u >= np.max(w @ points.T, axis=1) - 1e-7)
+    w = np.clip(w[feasible], 0.0, None)
     found = []
-    for chosen in itertools.combinations(range(len(rows)), d):
-        a = np.r_[rows[list(chosen)], simplex[None]]
-        if abs(np.linalg.det(a)) < 1e-12:
-            continue
-        x = np.linalg.solve(a, np.r_[np.zeros(d), 1.0])
-        w, u = x[:d], x[d]
-        if np.all(w >= -tolerance) and u >= np.max(points @ w) - 1e-7:
-            w = np.clip(w, 0.0, None)
-            w = w / w.sum()
-            if not any(np.allclose(w, f, atol=1e-7) for f in found):
-                found.append(w)
+    for corner in w / w.sum(axis=1, keepdims=True):
+        if not any(np.allclose(corner, f, atol=1e-7) for f in found):
+            found.append(corner)
     return np.asarray(found)
 
 
