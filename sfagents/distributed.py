@@ -19,17 +19,23 @@ for that long, ends this process at once with one line on stderr and exit
 status `EXIT_PEER_LOST`, whatever the main thread is blocked in (a collective
 with a dead peer would wait forever). JAX's own heartbeat is set longer, so
 the watchdog's clear message comes first.
+
+JAX has no public handle for the key-value store or for the client's fatal-error
+callback: both come from `sfagents.runtime.jax_private`. On a JAX without them the run
+still joins and runs, with a warning: no watchdog (a dead peer can leave a process
+waiting), JAX's own abort on fatal service errors, and barriers without a time limit.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 import sys
 import threading
 import time
 from collections.abc import Mapping
 from typing import NamedTuple
+
+from sfagents.runtime import jax_private
 
 EXIT_PEER_LOST = 3
 _KEY = "sfagents/heartbeat/{}"
@@ -99,7 +105,9 @@ def initialize(cluster: Cluster, timeout: float) -> Watchdog:
 
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     auto = cluster.coordinator is None
-    with _fatal_errors_reported():
+    # By default JAX's client aborts with a stack trace on the service's fatal errors; with
+    # this handler the process prints one line and exits EXIT_PEER_LOST.
+    with jax_private.fatal_errors_to(_service_error):
         jax.distributed.initialize(
             coordinator_address=cluster.coordinator,
             num_processes=None if auto else cluster.num_processes,
@@ -107,29 +115,18 @@ def initialize(cluster: Cluster, timeout: float) -> Watchdog:
             heartbeat_timeout_seconds=int(timeout) + 30,
             shutdown_timeout_seconds=max(int(timeout), 1),
         )
-    watchdog = Watchdog(_client(), jax.process_index(), jax.process_count(), timeout)
-    watchdog.start()
+    client = jax_private.distributed_client()
+    watchdog = Watchdog(client, jax.process_index(), jax.process_count(), timeout)
+    if client is None:  # a JAX without the private handle: no heartbeats to watch
+        print(
+            "warning: this JAX exposes no coordination client: the peer watchdog is off, so "
+            "a dead peer can leave this process waiting",
+            file=sys.stderr,
+            flush=True,
+        )
+    else:
+        watchdog.start()
     return watchdog
-
-
-@contextlib.contextmanager
-def _fatal_errors_reported():
-    """While JAX connects, its client gets our handler for the errors its coordination
-    service reports (a dead coordinator, a peer it declared dead): by default the C++
-    client aborts with a stack trace; ours prints one line and exits EXIT_PEER_LOST.
-    `jax.distributed.initialize` has no argument for it, hence the patch of its factory."""
-    from jax._src.lib import _jax
-
-    factory = _jax.get_distributed_runtime_client
-
-    def with_handler(*args, **kwargs):
-        return factory(*args, missed_heartbeat_callback=_service_error, **kwargs)
-
-    _jax.get_distributed_runtime_client = with_handler
-    try:
-        yield
-    finally:
-        _jax.get_distributed_runtime_client = factory
 
 
 def _service_error(status) -> None:
@@ -143,15 +140,17 @@ def _service_error(status) -> None:
     )
 
 
-def _client():
-    from jax._src import distributed  # the key-value store has no public handle
-
-    return distributed.global_state.client
-
-
 def barrier(name: str, timeout: float) -> None:
-    """Waits until every process gets here (at most `timeout` seconds, then raises)."""
-    _client().wait_at_barrier(f"sfagents/{name}", int(timeout * 1000))
+    """Waits until every process gets here: at most `timeout` seconds, then raises, through
+    the coordination client; without it (`runtime.jax_private`), JAX's public device sync,
+    which has no time limit."""
+    client = jax_private.distributed_client()
+    if client is None:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(f"sfagents/{name}")
+        return
+    client.wait_at_barrier(f"sfagents/{name}", int(timeout * 1000))
 
 
 def lost(message: str) -> None:
@@ -178,7 +177,8 @@ class Watchdog:
 
     def stop(self) -> None:
         self._stop.set()
-        self._thread.join()
+        if self._thread.is_alive():
+            self._thread.join()
 
     def _loop(self) -> None:
         beat, now = 0, time.monotonic()

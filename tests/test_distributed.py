@@ -190,3 +190,32 @@ def test_the_watchdog_reports_a_silent_peer_and_an_unreachable_coordinator():
     dog, messages = watch(store)
     dog._thread.join(timeout=5)
     assert len(messages) == 1 and "the coordinator (process 0) has not answered" in messages[0]
+
+
+def test_the_private_jax_handles_degrade_where_jax_lacks_them(monkeypatch):
+    """runtime.jax_private on a JAX whose private modules are gone (simulated by hiding
+    them from the import system): no client, no handler, and a public barrier instead."""
+    import sys
+
+    import jax
+
+    from sfagents.runtime import jax_private
+
+    jax.devices()  # JAX loaded, its private modules with it
+    lib = sys.modules["jax._src.lib"]
+    factory = lib._jax.get_distributed_runtime_client
+    with jax_private.fatal_errors_to(print):
+        assert lib._jax.get_distributed_runtime_client is not factory
+    assert lib._jax.get_distributed_runtime_client is factory
+    assert jax_private.distributed_client() is None  # a single process never connects
+
+    with monkeypatch.context() as hidden:
+        hidden.setitem(sys.modules, "jax._src.lib", None)
+        entered = []
+        with jax_private.fatal_errors_to(print):
+            entered.append(True)
+        assert entered and lib._jax.get_distributed_runtime_client is factory
+    monkeypatch.setitem(sys.modules, "jax._src.distributed", None)
+    assert jax_private.distributed_client() is None
+    distributed.barrier("alone", 1.0)  # JAX's public sync: one process passes at once
+    distributed.Watchdog(None, 0, 1, 1.0).stop()  # never started, stops cleanly
