@@ -21,7 +21,8 @@ CIRCLE_TASKS = tuple(
 def get_config() -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict()
     # One of launch.main's job kinds: "train" (an agent), "gpi_eval" (evaluate saved SF
-    # libraries), "phi_learning" (the learned-features pipeline), "phi_features".
+    # libraries), "phi_learning" (the learned-features pipeline), "phi_features",
+    # "build_library" (linear support with learned SFs: SFOLS, GPI-LS).
     c.job = "train"
     c.agent = "dqn"  # one of sfagents.agents.REGISTRY
     c.seed = 0  # seed of member 0; member s uses seed + s
@@ -43,6 +44,7 @@ def get_config() -> ml_collections.ConfigDict:
     c.sf = ml_collections.ConfigDict()
     c.sf.policies = ((1.0, 0.0), (0.0, 1.0))  # agent "sf": the policy set, one w_p per row
     c.sf.features = ""  # "" for the true phi, else a learned phi_tilde model directory
+    c.sf.init = ""  # "" for fresh networks, else an SF library (one network) to start from
     # agent "sf" evaluates GPI over its policies on env.w (Fig. 5A's zero-shot line)
 
     c.omega = ml_collections.ConfigDict()
@@ -98,6 +100,19 @@ def get_config() -> ml_collections.ConfigDict:
     c.gpi_eval.tasks = ()
     c.gpi_eval.discount = 1.0  # gamma of the scored returns (1: undiscounted, protocol section 3)
 
+    c.build = ml_collections.ConfigDict()
+    # job "build_library": which w's the library learns policies for (docs/library_building.md)
+    c.build.method = "sfols"  # "sfols", "gpi_ls", "random" or "extremes"
+    c.build.max_policies = 10  # iterations: one new policy per seed each (train.* its budget)
+    c.build.tolerance = 1e-3  # a corner is asked only if its priority is above this
+    c.build.eval_weights = ()  # the weights EUM is over; (): the simplex lattice below
+    c.build.eval_divisions = 10  # the lattice's spacing 1 / divisions
+    c.build.test_tasks = ()  # tasks GPI is scored on (against their optima where tabular)
+    c.build.ref_point = (0.0, 0.0)  # the hypervolume's reference point, one per feature
+    c.build.value_episodes = 1  # greedy episodes per value vector (1 where nothing is random)
+    c.build.exact_ccs = False  # also solve the exact CCS (tabular environments) to compare
+    c.build.reuse = True  # a new policy's network starts from the library's best for its w
+
     c.network = ml_collections.ConfigDict()
     c.network.hidden = (64, 128)  # ReLU torso widths
     c.network.torso = "mlp"  # "mlp", or "conv": two 3 x 3 convolutions first (image obs)
@@ -105,6 +120,10 @@ def get_config() -> ml_collections.ConfigDict:
     c.actor = ml_collections.ConfigDict()
     c.actor.num_envs = 10  # E, lock-step environments per seed
     c.actor.epsilon = 0.1  # epsilon-greedy exploration while training
+    # Epsilon falls linearly from epsilon_start to epsilon over a seed's first this many
+    # transitions (all its envs together); 0: epsilon throughout (the reference).
+    c.actor.epsilon_decay_transitions = 0
+    c.actor.epsilon_start = 1.0
 
     c.learner = ml_collections.ConfigDict()
     c.learner.unroll_length = 1  # T, env steps per update: E * T transitions per Adam step

@@ -1,4 +1,5 @@
-"""One job from a config file: `config.job` is train, gpi_eval, phi_learning or phi_features.
+"""One job from a config file: `config.job` is train, gpi_eval, phi_learning, phi_features
+or build_library.
 
   python -m launch.main --config=configs/dqn_w3.py[:quick] --workdir=DIR [--config.a.b=value ...]
 
@@ -366,11 +367,44 @@ def report_gpi_eval(results: dict, workdir: str) -> str:
     return "\n".join([*lines, f"results: {os.path.join(workdir, 'results.json')}"])
 
 
+# -- build_library: a policy library chosen by linear support ---------------------------------
+
+
+def validate_build(config, workdir: str):
+    del workdir
+    from sfagents import config as config_lib
+    from sfagents.library_building import builder
+
+    try:
+        return builder.validate(config)
+    except config_lib.ConfigError as error:
+        fail(str(error))
+
+
+def run_build(config, workdir: str, checked) -> dict:
+    from sfagents.library_building import builder
+
+    return builder.run(config, workdir, checked, progress=_PROGRESS.value)
+
+
+def report_build(results: dict, workdir: str) -> str:
+    f = results["final"]
+    line = (
+        f"{results['method']}: {f['iteration'] + 1} policies, "
+        f"{f['env_steps']['mean']:.0f} env steps per seed, EUM {f['eum']['mean']:.4f} "
+        f"+- {f['eum']['sem']:.4f}, hypervolume {f['hypervolume']['mean']:.4g}"
+    )
+    if "of_optimal" in f:
+        line += f", test tasks {f['of_optimal']['mean']:.4f} of optimal"
+    return f"{line}\nresults: {os.path.join(workdir, 'results.json')}"
+
+
 JOBS = {
     "train": Job(validate_train, run_train, clear_train),
     "gpi_eval": Job(validate_gpi_eval, run_gpi_eval, _remove, report_gpi_eval),
     "phi_learning": Job(validate_phi_learning, run_phi_learning, _remove),
     "phi_features": Job(validate_phi_features, run_phi_features, _remove),
+    "build_library": Job(validate_build, run_build, _remove, report_build),
 }
 
 

@@ -131,14 +131,15 @@ def evaluate(
     Args:
       policy: (obs [E, *obs_shape], policy_state) -> (action [E], policy_state).
       w: optional [D]; the reward is then phi . w (a linear task chosen at run
-        time) instead of the environment's.
+        time) instead of the environment's. A matrix [D, K] scores K rewards at once
+        (the identity: the discounted sum of phi itself, a value vector).
       policy_state: the policy's initial per-env state (e.g. an option held).
       observe: optional (policy_state, phi [E, D]) -> policy_state after each step.
       discount: gamma of the returns, sum_t gamma^t r_t; 1.0, the undiscounted return of
         protocol section 3, is the default.
 
     Returns:
-      The return of each episode [num_episodes].
+      The return of each episode [num_episodes] ([num_episodes, K] for w [D, K]).
     """
     key_reset, key_run = jax.random.split(key)
     state = wrappers.reset(key_reset, env, env_params, (num_episodes,))
@@ -153,11 +154,13 @@ def evaluate(
         if env.fixed_horizon:  # every episode runs the whole scan
             return (vec, policy_state, alive), reward
         # After its episode ended a member steps on from its last state, uncounted.
-        return (vec, policy_state, alive & ~out.done), jnp.where(alive, reward, 0.0)
+        counted = alive.reshape(alive.shape + (1,) * (reward.ndim - 1))
+        return (vec, policy_state, alive & ~out.done), jnp.where(counted, reward, 0.0)
 
     keys = jax.random.split(key_run, env.episode_length)
     alive = jnp.ones((num_episodes,), bool)
     _, rewards = jax.lax.scan(one_step, (state, policy_state, alive), keys)
     if discount != 1.0:
-        rewards = rewards * discount ** jnp.arange(env.episode_length, dtype=jnp.float32)[:, None]
+        powers = discount ** jnp.arange(env.episode_length, dtype=jnp.float32)
+        rewards = rewards * powers.reshape((-1,) + (1,) * (rewards.ndim - 1))
     return jnp.sum(rewards, axis=0)

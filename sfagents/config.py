@@ -38,6 +38,8 @@ class Settings:
     options: Any  # the agent's own validated config section (its module's `validate`)
     num_envs: int
     epsilon: float
+    epsilon_start: float
+    epsilon_decay_transitions: int
     unroll_length: int
     discount: float
     learner: LearnerConfig
@@ -180,6 +182,8 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
         options=options,
         num_envs=num_envs,
         epsilon=epsilon,
+        epsilon_start=get_float(c, "actor.epsilon_start", 0.0, 1.0),
+        epsilon_decay_transitions=get_int(c, "actor.epsilon_decay_transitions", 0),
         unroll_length=unroll,
         discount=discount,
         learner=learner,

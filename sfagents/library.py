@@ -42,7 +42,9 @@ class LibraryError(ValueError):
 
 
 class Member(NamedTuple):
-    """One SF network: params [S, ...], policies float32 [P, D], and its description."""
+    """One SF network: params [S, ...], policies float32 [P, D] (or [S, P, D] where each
+    seed has its own task vectors, as in a library built by linear support), and its
+    description."""
 
     params: Any
     policies: np.ndarray
@@ -62,17 +64,22 @@ class Library(NamedTuple):
 
     @property
     def policies(self) -> np.ndarray:
-        """[P, D]: every policy's task vector, in psi's order."""
-        return np.concatenate([m.policies for m in self.members])
+        """[P, D]: every policy's task vector, in psi's order ([S, P, D] where a member's
+        seeds have their own)."""
+        own = [m.policies for m in self.members]
+        if all(p.ndim == 2 for p in own):
+            return np.concatenate(own)
+        shape = lambda p: (self.num_seeds, *p.shape[-2:])  # noqa: E731
+        return np.concatenate([np.broadcast_to(p, shape(p)) for p in own], axis=1)
 
     @property
     def num_features(self) -> int:
-        return int(self.members[0].policies.shape[1])
+        return int(self.members[0].policies.shape[-1])
 
 
 def network(member: Member, env: Environment) -> networks.SFNetwork:
     """The SF network of `member`, reading `env`'s observations."""
-    P, D = member.policies.shape
+    P, D = member.policies.shape[-2:]
     return networks.SFNetwork(
         env.inputs(),
         P,
@@ -115,9 +122,9 @@ def add(library: Library, other: Library | Member) -> Library:
     """The library grown with the SFs of newly trained policies (another library or member)."""
     members = other.members if isinstance(other, Library) else (other,)
     for m in members:
-        if m.policies.shape[1] != library.num_features:
+        if m.policies.shape[-1] != library.num_features:
             raise LibraryError(
-                f"add: member with {m.policies.shape[1]} features; the library has "
+                f"add: member with {m.policies.shape[-1]} features; the library has "
                 f"{library.num_features}"
             )
         if m.info["num_actions"] != library.members[0].info["num_actions"]:
@@ -144,14 +151,18 @@ def psi(library: Library, obs: jax.Array) -> jax.Array:
     return jnp.concatenate(outs, axis=-3)
 
 
-def check_tasks(library: Library, tasks) -> jnp.ndarray:
+def check_tasks(library: Library, tasks, per_seed: bool = False) -> jnp.ndarray:
+    """tasks as float32 [K, D] (one w [D] is [1, D]); with `per_seed`, [S, K, D] is allowed
+    too: each seed's own tasks."""
     tasks = np.asarray(tasks, np.float32)
     if tasks.ndim == 1:
         tasks = tasks[None]
-    if tasks.ndim != 2 or tasks.shape[1] != library.num_features:
+    seeds_ok = per_seed and tasks.ndim == 3 and tasks.shape[0] == library.num_seeds
+    if not (tasks.ndim == 2 or seeds_ok) or tasks.shape[-1] != library.num_features:
+        also = f" or [{library.num_seeds}, K, D], per seed" if per_seed else ""
         raise LibraryError(
             f"tasks of shape {tuple(np.shape(tasks))} are invalid: each w must have length "
-            f"{library.num_features} (the library's feature dimension)"
+            f"{library.num_features} (the library's feature dimension): [K, D]{also}"
         )
     return jnp.asarray(tasks)
 
@@ -169,7 +180,8 @@ def evaluate(
     """Greedy GPI episodes for each task w (reward phi . w), for every seed.
 
     Args:
-      tasks: [K, D] (or one w [D]). num_episodes: episodes per task and seed.
+      tasks: [K, D] (or one w [D]), or [S, K, D]: each seed's own.
+      num_episodes: episodes per task and seed.
       env: the environment (default: the library's evaluation environment).
       env_reward: score with the environment's own reward (e.g. "more
         abundant") instead of phi . w: GPI with a fixed w on another task.
@@ -183,6 +195,15 @@ def evaluate(
     return np.asarray(run(*args))
 
 
+def value_vectors(
+    library: Library, tasks, key: jax.Array, num_episodes: int, discount: float
+) -> np.ndarray:
+    """The value vectors of GPI's policy for each task w (it acts on psi . w): the mean over
+    episodes of sum_t gamma^t phi_t, float [S, K, D] for tasks [K, D] or [S, K, D]."""
+    run, args = evaluation(library, tasks, key, num_episodes, discount=discount, vector=True)
+    return np.asarray(run(*args)).mean(axis=2)
+
+
 def evaluation(
     library: Library,
     tasks,
@@ -192,21 +213,25 @@ def evaluation(
     env_reward: bool = False,
     env_params: EnvParams | None = None,
     discount: float = 1.0,
+    vector: bool = False,
 ) -> tuple[Callable, tuple]:
     """`evaluate`'s program and its arguments, uncalled: `run(*args)` is its returns (so
     several can compile side by side first, `runtime.side_by_side`). The tasks and
-    the environment's params are arguments: another task runs the same program."""
-    tasks = check_tasks(library, tasks)
+    the environment's params are arguments: another task runs the same program. With
+    `vector` the returns are of phi itself, [S, K, num_episodes, D]."""
+    tasks = check_tasks(library, tasks, per_seed=True)
+    if tasks.ndim == 2:
+        tasks = jnp.broadcast_to(tasks, (library.num_seeds, *tasks.shape))
     env = env or library.env
     env_params = env.default_params() if env_params is None else env_params
     nets = tuple(network(m, library.env) for m in library.members)
-    run = _evaluation_program(nets, env, num_episodes, env_reward, float(discount))
+    run = _evaluation_program(nets, env, num_episodes, env_reward, float(discount), vector)
     params = [m.params for m in library.members]
     return run, (params, jax.random.split(key, library.num_seeds), tasks, env_params)
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluation_program(nets, env, num_episodes, env_reward, discount):
+def _evaluation_program(nets, env, num_episodes, env_reward, discount, vector=False):
     """`evaluation`'s jitted program, one per network layout and evaluation: libraries of
     the same shapes (Fig. 6A's Pi12 and Pi34) share it, and so its compilation."""
 
@@ -216,7 +241,7 @@ def _evaluation_program(nets, env, num_episodes, env_reward, discount):
                 out = [net.apply(p, obs) for p, net in zip(params_list, nets, strict=True)]
                 return gpi.gpi_action(jnp.concatenate(out, axis=-3), w), ()
 
-            w_reward = None if env_reward else w
+            w_reward = jnp.eye(w.shape[0]) if vector else None if env_reward else w
             return actor.evaluate(
                 policy, env, env_params, key, num_episodes, w=w_reward, discount=discount
             )
@@ -226,7 +251,7 @@ def _evaluation_program(nets, env, num_episodes, env_reward, discount):
 
     def gpi_returns(params, keys, tasks, env_params):
         # Seeds one after another (their parameters differ; a vmap would batch the matmuls).
-        return jax.lax.map(lambda a: one_seed(*a, tasks, env_params), (params, keys))
+        return jax.lax.map(lambda a: one_seed(*a, env_params), (params, keys, tasks))
 
     return jax.jit(gpi_returns)
 
@@ -237,13 +262,13 @@ def select(library: Library, indices) -> Library:
     drops the others'. psi of a kept policy is unchanged, since every policy's SFs are
     their own columns of the torsos' last Dense layer."""
     indices = [int(i) for i in indices]
-    total = len(library.policies)
+    total = library.policies.shape[-2]
     bad = [i for i in indices if not 0 <= i < total]
     if bad or not indices or len(set(indices)) != len(indices):
         raise LibraryError(
             f"policy indices {indices} are invalid: allowed distinct values in 0..{total - 1}"
         )
-    starts = np.cumsum([0] + [len(m.policies) for m in library.members])
+    starts = np.cumsum([0] + [m.policies.shape[-2] for m in library.members])
     owner = lambda i: int(np.searchsorted(starts, i, side="right") - 1)  # noqa: E731
     # One member per maximal run of consecutive picks from one member.
     members = [
@@ -264,7 +289,7 @@ def _keep_policies(member: Member, local: list[int]) -> Member:
             "kernel": torso[last]["kernel"][..., columns],
             "bias": torso[last]["bias"][..., columns],
         }
-    return member._replace(params=params, policies=member.policies[np.asarray(local)])
+    return member._replace(params=params, policies=member.policies[..., np.asarray(local), :])
 
 
 def feature_name(model: str = "") -> str:

@@ -53,6 +53,7 @@ def learning_curves(
     xlabel: str = "transitions",
     title: str = "",
     xscale: str = "linear",
+    ylabel: str = "average sum of rewards",
 ) -> None:
     """Mean curves with one standard error shaded.
 
@@ -72,7 +73,7 @@ def learning_curves(
         ax.axhspan(mean - sem, mean + sem, color=color, alpha=0.1)
     ax.set_xscale(xscale)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("average sum of rewards")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(fontsize=8)
     _save(fig, path)

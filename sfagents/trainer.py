@@ -99,6 +99,13 @@ def ema_update(ema: jax.Array, returns: jax.Array, decay: float = EMA_DECAY) -> 
     return decay ** returns.shape[0] * ema + jnp.sum(weights * returns)
 
 
+def decayed(s: Settings, epsilon, transitions: jax.Array) -> jax.Array:
+    """Epsilon after a seed's first `transitions` [] (`actor.epsilon_decay_transitions`):
+    linear from `actor.epsilon_start` down to `epsilon`, then `epsilon`."""
+    left = jnp.maximum(0.0, 1.0 - transitions / s.epsilon_decay_transitions)
+    return epsilon + (s.epsilon_start - epsilon) * left
+
+
 def check_seed_groups(groups: int, num_seeds: int, num_devices: int) -> None:
     """ValueError unless 1 <= `train.seed_groups` <= the seeds of one device."""
     local = num_seeds // num_devices
@@ -257,8 +264,9 @@ class Trainer:
             learner_state, actor_state = carry
             k, t = inputs
             key_roll, key_update = jax.random.split(k)
+            eps = epsilon if not s.epsilon_decay_transitions else decayed(s, epsilon, t * E)
             actor_state, transitions, stats = actor.rollout(
-                agent, s.env, env_params, learner_state.params, actor_state, key_roll, t, T, epsilon
+                agent, s.env, env_params, learner_state.params, actor_state, key_roll, t, T, eps
             )
             batch = jax.tree.map(lambda x: x.reshape(T * E, *x.shape[2:]), transitions)
             learner_state, m = learner.update(agent, cfg, learner_state, batch, key_update)

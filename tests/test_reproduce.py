@@ -54,7 +54,7 @@ def test_the_registry_drives_the_plan():
     whole plan (every figure, the opt-in ones too) holds every figure's jobs once, each
     naming the figures that need it."""
     opt_in = tuple(n for n, m in FIGURES.items() if getattr(m, "OPT_IN", False))
-    assert opt_in == ("layout", "mo")
+    assert opt_in == ("layout", "mo", "library")
     for scale, b in SCALES.items():
         whole = {j.name: j for j in plan(scale, ("all", *opt_in), runs="/r")}
         for name, module in FIGURES.items():
@@ -547,3 +547,30 @@ def test_fig6b_growing_sets_verdict_reads_each_steps_paired_interval(tmp_path, s
     assert (
         f"each step's change with its 95% interval over seeds: {word}; Pi4 -> Pi42: yes (" in text
     )
+
+
+def test_the_library_section_reads_each_build_at_its_last_iteration(tmp_path):
+    lib = FIGURES["library"]
+    jobs = {j.name: j for j in plan("tiny", ("library",), runs="/r")}
+    assert "build.max_policies=2" in jobs["build_four_room_sfols"].overrides
+    assert jobs["build_minecart_gpi_ls"].config == "build_library.py:env=minecart,method=gpi_ls"
+    full = {j.name: j for j in plan("full", ("library",), runs="/r")}
+    assert not any("max_policies" in o for o in full["build_four_room_sfols"].overrides)
+
+    stat = lambda m: {"mean": m, "sem": 0.1, "n_seeds": 2}  # noqa: E731
+    for name in jobs:
+        curves = [
+            {"iteration": k, "env_steps": stat(1000.0 * (k + 1)), "seconds": 2.0 * (k + 1),
+             "eum": stat(0.5 + k), "hypervolume": stat(3.0), "of_optimal": stat(0.25 * k)}
+            for k in range(2)
+        ]  # fmt: skip
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        metrics.write_json(
+            str(tmp_path / "runs" / name / "results.json"),
+            {"curves": curves, "final": curves[-1], "wall_s": 4.0},
+        )
+    f = lib.collect(str(tmp_path / "runs"))
+    text = "\n".join(lib.section(f))
+    assert "| four_room | gpi_ls | 2 | 2000 | 4 | 1.500 ± 0.100 | 3.000 ± 0.100 | n/a |" in text
+    paths = lib.draw(str(tmp_path / "runs"), str(tmp_path))
+    assert len(paths) == 6 and all(pathlib.Path(p).stat().st_size > 1000 for p in paths)

@@ -25,27 +25,44 @@ from sfagents.types import Agent, Inputs, PyTree, Transition
 
 
 class Options(NamedTuple):
-    """`config.sf`: policies, the task vectors w_p of the set [P][D]; features, "" for the
-    environment's phi or a learned phi_tilde model's directory."""
+    """`config.sf`: policies, the task vectors w_p of the set [P][D] (or [S][P][D]: each
+    seed's own set, as linear support builds them); features, "" for the environment's
+    phi or a learned phi_tilde model's directory; init, "" for fresh networks or an SF
+    library of one network with these policies' shape and a seed each, whose weights
+    every seed starts from (linear support starts a new policy from the library's best)."""
 
     policies: tuple
     features: str
+    init: str = ""
 
 
 def validate(c, env) -> Options:
     """`config.sf`, checked against the environment's feature dimension."""
     policies, features = c.sf.policies, str(c.sf.features)
-    ok = isinstance(policies, tuple | list) and len(policies) > 0
-    ok = ok and all(isinstance(w, tuple | list) for w in policies)
-    dim = (len(policies[0]) if features else env.num_features) if ok else 0
+    sets = policies if _per_seed(policies) else [policies]
+    ok = all(isinstance(s, tuple | list) and len(s) > 0 for s in sets)
+    ok = ok and all(isinstance(w, tuple | list) for s in sets for w in s)
+    ok = ok and len({len(s) for s in sets}) == 1 and len(sets) in (1, c.num_seeds)
+    dim = (len(sets[0][0]) if features else env.num_features) if ok else 0
     check(
         "sf.policies",
         policies,
-        ok and dim > 0 and all(len(p) == dim for p in policies),
-        "a non-empty tuple of task vectors of one length: the environment's num_features="
-        f"{env.num_features} for the true phi, the learned dimension with sf.features",
+        ok and dim > 0 and all(len(w) == dim for s in sets for w in s),
+        "a non-empty tuple of task vectors of one length (or one such tuple per seed, "
+        f"num_seeds={c.num_seeds}): the environment's num_features={env.num_features} for "
+        "the true phi, the learned dimension with sf.features",
     )
-    return Options(tuple(tuple(float(x) for x in w) for w in policies), features)
+    as_floats = lambda s: tuple(tuple(float(x) for x in w) for w in s)  # noqa: E731
+    init = str(c.sf.init)
+    if _per_seed(policies):
+        return Options(tuple(as_floats(s) for s in policies), features, init)
+    return Options(as_floats(policies), features, init)
+
+
+def _per_seed(policies) -> bool:
+    """[S][P][D] rather than [P][D]."""
+    first = policies[0] if isinstance(policies, tuple | list) and policies else None
+    return isinstance(first, tuple | list) and bool(first) and isinstance(first[0], tuple | list)
 
 
 def build(s) -> Agent:
@@ -54,8 +71,20 @@ def build(s) -> Agent:
     on the first policy's w."""
     o = s.options
     features = feature_learning.load_model(o.features, s.env) if o.features else None
+    init = None
+    if o.init:
+        shape = np.shape(o.policies)[-2:]
+        init = library.single_network(o.init, "sf.init", shape[1], seeds=s.num_seeds)
+        if init.policies.shape[-2] != shape[0] or init.info["hidden"] != list(s.hidden):
+            raise library.LibraryError(
+                f"config.sf.init={o.init!r} is invalid: allowed a library of {shape[0]} "
+                f"policies with network.hidden={list(s.hidden)} (it has "
+                f"{init.policies.shape[-2]} with {init.info['hidden']})"
+            )
+        init = init.params
     w = s.w or tuple(np.asarray(s.env_params.w).tolist())
-    eval_w = w if len(w) == len(o.policies[0]) else o.policies[0]
+    first = np.asarray(o.policies).reshape(-1, np.shape(o.policies)[-1])[0]
+    eval_w = w if len(w) == len(first) else tuple(first)
     return make(
         s.env.inputs(),
         o.policies,
@@ -65,6 +94,7 @@ def build(s) -> Agent:
         gamma=s.discount,
         features=features,
         torso=s.torso,
+        init=init,
     )
 
 
@@ -97,8 +127,10 @@ def make(
     gamma: float = 0.9,
     features=None,
     torso: str = "mlp",
+    init=None,
 ) -> Agent:
-    """Builds the SF agent for the policy set `policies` [P, D] (one row per w_p).
+    """Builds the SF agent for the policy set `policies` [P, D] (one row per w_p), or
+    [S, P, D]: seed s (its index in the run) learns the set policies[s].
 
     The params are {"sf": the network's, "frozen": {"w": the policies' task vectors
     [P, D]}}: the task vectors are data, not constants of the program, so runs of
@@ -108,20 +140,25 @@ def make(
       features: optional learned features (a `feature_learning.FeatureModel`
         with params [S_phi, ...]): the SFs are then of phi_tilde(s, a) instead
         of the environment's phi, held as params["frozen"]["phi"].
+      init: optional SF network params [S, ...]: seed s starts from init[s] (its index
+        in the run) instead of fresh weights.
     """
     W = jnp.asarray(np.asarray(policies, np.float32))
-    num_policies, num_features = W.shape
+    num_policies, num_features = W.shape[-2:]
     eval_w = jnp.asarray(eval_w, jnp.float32)
     net = networks.SFNetwork(inputs, num_policies, num_actions, num_features, tuple(hidden), torso)
     if features is not None:
         phi_seeds = jax.tree.leaves(features.params)[0].shape[0]
 
     def init_params(key, index=0):
-        frozen = {"w": W}
+        frozen = {"w": W if W.ndim == 2 else W[index]}
         if features is not None:
             frozen["phi"] = jax.tree.map(lambda x: x[index % phi_seeds], features.params)
+        fresh = init is None
         return {
-            "sf": net.init(key, jnp.zeros(inputs.obs_shape, jnp.float32)),
+            "sf": net.init(key, jnp.zeros(inputs.obs_shape, jnp.float32))
+            if fresh
+            else jax.tree.map(lambda x: jnp.asarray(x)[index], init),
             learner.FROZEN: frozen,
         }
 

@@ -89,7 +89,7 @@ def optimistic_improvement(w: np.ndarray, steps: list[Step]) -> float:
     """OLS's priority of the corner w: Vbar(w) - V_S(w) over the calls so far."""
     asked = np.asarray([s.w for s in steps])
     optimal = np.asarray([s.w @ s.v for s in steps])
-    return optimistic_value(w, asked, optimal) - np.max(np.asarray([s.v for s in steps]) @ w)
+    return optimistic_value(w, asked, optimal) - library_value(w, steps)
 
 
 def gpi_improvement(gpi_value: Callable[[np.ndarray, list[Step]], float]) -> Priority:
@@ -98,7 +98,7 @@ def gpi_improvement(gpi_value: Callable[[np.ndarray, list[Step]], float]) -> Pri
     or exact). By the GPI theorem it is >= 0; 0 where GPI cannot improve on the library."""
 
     def priority(w: np.ndarray, steps: list[Step]) -> float:
-        return gpi_value(w, steps) - np.max(np.asarray([s.v for s in steps]) @ w)
+        return gpi_value(w, steps) - library_value(w, steps)
 
     return priority
 
@@ -117,28 +117,56 @@ def ols(
     corner weight's priority exceeds `tolerance`, or after `max_iterations` calls.
     """
     steps: list[Step] = []
-    queue = [(np.inf, tuple(e)) for e in np.eye(num_features)]
-    while queue and len(steps) < max_iterations:
-        queue.sort(key=lambda item: -item[0])
-        gain, w = queue.pop(0)
-        w = np.asarray(w)
+    while len(steps) < max_iterations:
+        choice = next_weight(steps, num_features, priority, tolerance)
+        if choice is None:
+            break
+        w, gain = choice
         steps.append(Step(w, np.asarray(solve(w), np.float64), gain))
-        if any(p == np.inf for p, _ in queue):
-            continue  # the extremes first: until then no hull holds every corner
-        queue = _corners_by_priority(steps, tolerance, priority)
     return steps
 
 
-def _corners_by_priority(steps: list[Step], tolerance: float, priority: Priority) -> list:
+def next_weight(
+    steps: list[Step], num_features: int, priority: Priority, tolerance: float
+) -> tuple[np.ndarray, float] | None:
+    """The next weight linear support asks, with its priority: an extreme of the simplex not
+    yet asked (priority inf), else the corner weight of largest priority above
+    `tolerance` (the first of equals); None when there is none."""
+    extremes = pending_extremes(steps, num_features)
+    if len(extremes):
+        return extremes[0], np.inf
+    corners = new_corners(steps)
+    gains = [priority(w, steps) for w in corners]
+    best = int(np.argmax(gains)) if gains else -1
+    if best < 0 or gains[best] <= tolerance:
+        return None
+    return corners[best], float(gains[best])
+
+
+def pending_extremes(steps: list[Step], num_features: int) -> np.ndarray:
+    """The one-hot weights [M, D] not asked yet: linear support asks them first, since
+    until then no hull of the asked weights holds every corner."""
+    return np.asarray(
+        [e for e in np.eye(num_features) if not any(np.allclose(e, s.w) for s in steps)]
+    ).reshape(-1, num_features)
+
+
+def new_corners(steps: list[Step]) -> np.ndarray:
+    """The corner weights of V_S over the calls so far that were not asked yet: [M, D]."""
+    corners = corner_weights(np.asarray([s.v for s in steps]))
     asked = np.asarray([s.w for s in steps])
-    queue = []
-    for w in corner_weights(np.asarray([s.v for s in steps])):
-        if any(np.allclose(w, a, atol=1e-7) for a in asked):
-            continue
-        gain = priority(w, steps)
-        if gain > tolerance:
-            queue.append((gain, tuple(w)))
-    return queue
+    keep = [not np.any(np.all(np.abs(asked - w) <= 1e-7, axis=1)) for w in corners]
+    return corners[np.asarray(keep, bool)].reshape(-1, asked.shape[1])
+
+
+def library_value(w, steps: list[Step]) -> np.ndarray:
+    """V_S(w) = max_i w . v_i over the calls so far, for w [D] or [M, D]."""
+    return np.max(library_value_each(w, steps), axis=-1)
+
+
+def library_value_each(w, steps: list[Step]) -> np.ndarray:
+    """w . v_i for each call i so far: [..., N] for w [..., D]."""
+    return np.asarray(w) @ np.asarray([s.v for s in steps]).T
 
 
 def exact_ccs(env, gamma: float, max_iterations: int = 1000) -> list[Step]:

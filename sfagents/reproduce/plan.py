@@ -47,6 +47,10 @@ class Budget:
     # each training run of the MO-Gymnasium environments (mo.py; None: configs/mo_env.py's
     # 4,000 episodes on Four-Room and Deep Sea Treasure, 1,000 on Minecart)
     mo_episodes: int | None = None
+    # library_building.py: each new policy's episodes and the most policies of a library
+    # (None: configs/build_library.py's, per environment)
+    library_episodes: int | None = None
+    library_policies: int | None = None
     # Runs side by side, each on 1 CPU device, suit small runs, which are compile-bound
     # (compilation is single-threaded, so each run keeps one core busy). Large runs are
     # compute-bound: side by side they fight over the cores, so they go one at a time on
@@ -100,6 +104,8 @@ SCALES = {
         final_eval_episodes=200,
         eval_points=10,
         mo_episodes=400,
+        library_episodes=400,
+        library_policies=6,
         xla_flags="",
         eval_xla_flags="--xla_backend_optimization_level=0",
     ),
@@ -118,6 +124,8 @@ SCALES = {
         final_eval_episodes=4,
         eval_points=2,
         mo_episodes=4,
+        library_episodes=4,
+        library_policies=2,
     ),
 }
 

@@ -1,0 +1,69 @@
+"""A policy library built by linear support with learned SFs (issue 23; docs/library_building.md).
+
+  python -m launch.main --config=configs/build_library.py:env=deep_sea_treasure,method=sfols \
+      --workdir=runs/build_dst_sfols
+
+env: four_room, deep_sea_treasure or minecart; method: sfols, gpi_ls, random or extremes.
+Every iteration trains one new SF policy per seed for the w its method asks (train.* is
+that policy's budget) and scores GPI over the library so far: EUM over the evaluation
+weights, hypervolume above the reference point, and, where the environment is tabular,
+the maximum utility loss and the test tasks' return against the exact optima.
+
+  four_room          SFOLS's protocol (Alegre et al. 2022): gamma 0.95, GPI on the 33 test
+                     tasks as a fraction of their exact optima.
+  deep_sea_treasure  gamma 0.99 and the reference point (0, -25) of morl-baselines'
+                     example; the learned front against the exact convex coverage set.
+  minecart           gamma 0.98 and the reference point (0, 0, -200) of morl-baselines'
+                     example.
+"""
+
+import ml_collections
+
+from configs import base, mo_env
+
+SETTINGS = {
+    "four_room": dict(
+        gamma=0.95, ref_point=(-1.0, -1.0, -1.0), test_tasks=mo_env.SETTINGS["four_room"]["tasks"],
+        episodes=2000, max_policies=12, value_episodes=1, exact_ccs=False,
+    ),
+    "deep_sea_treasure": dict(
+        gamma=0.99, ref_point=(0.0, -25.0), test_tasks=(), episodes=400, max_policies=12,
+        value_episodes=1, exact_ccs=True, kwargs=dict(float_state=True),
+    ),
+    "minecart": dict(
+        gamma=0.98, ref_point=(0.0, 0.0, -200.0), test_tasks=(), episodes=100, max_policies=8,
+        value_episodes=10, exact_ccs=False,
+    ),
+}  # fmt: skip
+
+
+def get_config(arg: str | None = None):
+    c, pairs = base.make(arg, "configs/build_library.py", allowed=("env", "method"))
+    env = pairs.get("env", "deep_sea_treasure")
+    if env not in SETTINGS:
+        raise ValueError(
+            f"configs/build_library.py argument env={env!r} is invalid: allowed {list(SETTINGS)}"
+        )
+    s = SETTINGS[env]
+    c.job = "build_library"
+    c.agent = "sf"
+    c.env.name = env
+    c.env.kwargs = ml_collections.ConfigDict(s.get("kwargs", {}))
+    c.env.episode_length = mo_env.SETTINGS[env]["episode_length"]
+    c.env.w = ()
+    c.learner.discount = s["gamma"]
+    c.train.num_episodes = s["episodes"]
+    c.train.eval_every_episodes = s["episodes"]  # one point per policy: the library is scored
+    c.train.eval_episode_length = c.env.episode_length
+    c.train.final_eval_episodes = 0
+    c.checkpoint.every_evals = 1
+    c.build.method = pairs.get("method", "sfols")
+    c.build.max_policies = s["max_policies"]
+    c.build.test_tasks = s["test_tasks"]
+    c.build.ref_point = s["ref_point"]
+    c.build.value_episodes = s["value_episodes"]
+    c.build.exact_ccs = s["exact_ccs"]
+    if "quick" in (arg or "").split(","):
+        c.train.num_episodes = c.train.eval_every_episodes = 40
+        c.build.max_policies = 4
+    return c

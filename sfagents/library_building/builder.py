@@ -1,0 +1,371 @@
+"""The library-building job (`config.job = "build_library"`): linear support whose oracle
+is learned SFs (SFOLS), or GPI-LS's priority, or a baseline (`methods`).
+
+Every seed builds its own library; the seeds move in lock step, one policy each per
+iteration k:
+
+  1. each seed chooses its next task vector w_s from its own calls so far (`methods`);
+  2. one new SF policy per seed is trained for its w_s, all seeds together: a `train.run`
+     of the SF agent with per-seed policy sets [S][1][D] in DIR/iterations/<k>, which
+     resumes like any run and saves its networks as a library there; with `reuse` each
+     new network starts from the seed's policy best for w_s (max_i w_s . v_i);
+  3. the seed's library grows by that policy, and the oracle's answer for w_s is the
+     value vector v_s of GPI's policy over it under w_s (as SFOLS's authors evaluate
+     it): the mean over `value_episodes` greedy episodes of sum_t gamma^t phi_t, exact
+     where nothing is random and unbiased where something is, unlike psi's estimate;
+  4. GPI over the library is scored on every evaluation weight: the front (the
+     value vector of GPI's policy under each evaluation weight), its expected utility
+     (EUM) and hypervolume, the maximum utility loss against the exact optima where the
+     environment is tabular, and GPI's return on the test tasks against their optima.
+
+A seed whose method has nothing left to ask (no corner improves) is done: its slot in
+later members holds a copy of its last new policy's network, so GPI over its library, and
+its numbers, stay as they were, and it spends no more environment steps. The loop ends
+when every seed is done or after `max_policies` iterations. Each iteration's record is
+written last (DIR/iterations/<k>/record.json), so a stopped job resumes at the first
+iteration without one, with the same numbers.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import time
+from typing import NamedTuple
+
+import jax
+import ml_collections
+import numpy as np
+
+from sfagents import config as config_lib
+from sfagents import library, metrics, morl_metrics
+from sfagents.checks import check, get_float, get_int
+from sfagents.envs import exact
+from sfagents.library_building import linear_support, methods
+
+
+class Build(NamedTuple):
+    """`config.build`, validated; the weights as float64 arrays."""
+
+    method: str
+    max_policies: int
+    tolerance: float
+    eval_weights: np.ndarray  # [K, D]
+    test_tasks: np.ndarray  # [T, D], T may be 0
+    ref_point: np.ndarray  # [D]
+    value_episodes: int
+    exact_ccs: bool
+    reuse: bool
+
+
+def iteration_config(config, policies, init: str = "") -> ml_collections.ConfigDict:
+    """The SF training run of one iteration: `config` with the per-seed policy sets
+    `policies` [S][P][D], its networks fresh or started from the library `init`."""
+    c = copy.deepcopy(config)
+    c.job = "train"
+    c.agent = "sf"
+    c.sf.policies = tuple(tuple(tuple(float(x) for x in w) for w in s) for s in policies)
+    c.sf.init = init
+    return c
+
+
+def validate(config) -> tuple[config_lib.Settings, Build]:
+    """The settings of an iteration's training run, and `config.build`; `ConfigError`s
+    (one line, the field named) for bad input."""
+    c = config.build
+    env, _ = config_lib.environment(config)
+    d = env.num_features
+    one_hots = [[[float(i == j) for j in range(d)]] for i in range(get_int(config, "num_seeds", 1))]
+    settings = config_lib.validate(iteration_config(config, one_hots))
+    check("build.method", c.method, c.method in methods.METHODS, f"one of {list(methods.METHODS)}")
+    weights = _vectors(c.eval_weights, "build.eval_weights", d, simplex=True)
+    if len(weights) == 0:
+        weights = morl_metrics.simplex_lattice(d, get_int(config, "build.eval_divisions", 1))
+    ref = np.asarray(c.ref_point, np.float64) if isinstance(c.ref_point, tuple | list) else None
+    check(
+        "build.ref_point",
+        c.ref_point,
+        ref is not None and ref.shape == (d,) and bool(np.all(np.isfinite(ref))),
+        f"{d} finite numbers: the hypervolume's reference point",
+    )
+    return settings, Build(
+        method=c.method,
+        max_policies=get_int(config, "build.max_policies", 1),
+        tolerance=get_float(config, "build.tolerance", 0.0),
+        eval_weights=weights,
+        test_tasks=_vectors(c.test_tasks, "build.test_tasks", d),
+        ref_point=ref,
+        value_episodes=get_int(config, "build.value_episodes", 1),
+        exact_ccs=bool(c.exact_ccs),
+        reuse=bool(c.reuse),
+    )
+
+
+def _vectors(value, field: str, d: int, simplex: bool = False) -> np.ndarray:
+    where = "on the simplex (>= 0, summing to 1)" if simplex else "of finite numbers"
+    ok = isinstance(value, tuple | list) and all(
+        isinstance(w, tuple | list) and len(w) == d for w in value
+    )
+    rows = np.asarray(value, np.float64).reshape(-1, d) if ok else None
+    ok = ok and bool(np.all(np.isfinite(rows)))
+    if ok and simplex:
+        ok = bool(np.all(rows >= 0) and np.allclose(rows.sum(axis=1), 1.0, atol=1e-6))
+    check(field, value, ok, f"a tuple of task vectors of {d} numbers {where}")
+    return rows
+
+
+# -- the loop ------------------------------------------------------------------------------
+
+
+class Seeds(NamedTuple):
+    """Where every seed stands: its calls (`linear_support.Step`s) and the iteration
+    that trained each, whether it is done, and the iteration of its last new policy (-1
+    before the first)."""
+
+    steps: list
+    sources: list
+    done: np.ndarray
+    last: np.ndarray
+
+
+def run(config, workdir: str, checked, progress: bool = True) -> dict:
+    """Builds (or resumes) every seed's library in `workdir`; writes DIR/library (the
+    libraries of all seeds, one member per iteration, each policy's w recorded) and
+    results.json."""
+    from sfagents import train
+
+    settings, build = checked
+    S = settings.num_seeds
+    seeds = Seeds([[] for _ in range(S)], [[] for _ in range(S)], np.zeros(S, bool), np.full(S, -1))
+    optimal = _optima(settings, build)
+    grown, records = None, []
+    for k in range(build.max_policies):
+        folder = os.path.join(workdir, "iterations", str(k))
+        record_path = os.path.join(folder, "record.json")
+        if os.path.exists(record_path):
+            record = _read(record_path)
+        else:
+            start = time.time()
+            choice = _choose(config, build, seeds, grown, settings, k)
+            if choice is None:
+                break
+            ws, gains = choice
+            os.makedirs(folder, exist_ok=True)
+            init = _init_library(folder, grown, seeds, ws) if build.reuse and k else ""
+            run_config = iteration_config(config, [[w] for w in ws], init)
+            metrics.write_json(os.path.join(folder, "config.json"), run_config.to_dict())
+            if not os.path.exists(os.path.join(folder, "results.json")):
+                train.run(config_lib.validate(run_config), folder, progress=progress)
+            trained = time.time() - start
+            record = {"iteration": k, "w": ws.tolist(), "priority": gains.tolist()}
+            record.update(active=(~seeds.done).tolist(), train_seconds=trained)
+        member = _member(folder, seeds, np.asarray(record["active"]), grown)
+        grown = member if grown is None else library.add(grown, member.members[0])
+        if "v" not in record:  # a new iteration: scored, then recorded
+            record.update(_score(settings, build, grown, record, optimal, k))
+            record["seconds"] = time.time() - start
+            library.save(os.path.join(workdir, "library"), grown)
+            metrics.write_json(record_path, record)
+        _advance(seeds, record, k)
+        records.append(record)
+    results = _results(settings, build, seeds, records, optimal)
+    metrics.write_json(os.path.join(workdir, "results.json"), results)
+    return results
+
+
+def _choose(config, build: Build, seeds: Seeds, grown, settings, k: int):
+    """Every seed's next w [S, D] and its priority [S] (-inf for a seed that is done,
+    which trains its last w again, to no use); None when every seed is done."""
+    S, D = settings.num_seeds, settings.env.num_features
+    proposals = []
+    for s in range(S):
+        rng = np.random.default_rng([config.seed, s, k])
+        proposals.append(
+            (np.zeros((0, D)), np.zeros(0))
+            if seeds.done[s]
+            else methods.propose(build.method, seeds.steps[s], D, rng)
+        )
+    if build.method == "gpi_ls" and any(p is None for _, p in proposals):
+        proposals = _gpi_priorities(settings, build, grown, seeds, proposals, k)
+    ws, gains = np.zeros((S, D)), np.full(S, -np.inf)
+    for s, (candidates, priorities) in enumerate(proposals):
+        choice = methods.pick(candidates, priorities, build.tolerance)
+        if choice is None:
+            seeds.done[s] = True
+            ws[s] = seeds.steps[s][-1].w if seeds.steps[s] else np.eye(D)[0]
+        else:
+            ws[s], gains[s] = choice
+    return None if seeds.done.all() else (ws, gains)
+
+
+def _gpi_priorities(settings, build: Build, grown, seeds: Seeds, proposals, k: int):
+    """GPI-LS's priorities: GPI's value vectors at every seed's corners in one batch
+    ([S, M, D], padded with the seed's first corner, or the uniform w)."""
+    D = settings.env.num_features
+    width = max(1, max(len(c) for c, _ in proposals))
+    tasks = np.full((settings.num_seeds, width, D), 1.0 / D)
+    for s, (corners, _) in enumerate(proposals):
+        if len(corners):
+            tasks[s] = np.concatenate([corners, np.repeat(corners[:1], width - len(corners), 0)])
+    vectors = library.value_vectors(
+        grown, tasks, _key(settings, k, "gpi_ls"), build.value_episodes, settings.discount
+    )
+    out = []
+    for s, (corners, priorities) in enumerate(proposals):
+        if priorities is None:
+            priorities = methods.gpi_priorities(corners, vectors[s, : len(corners)], seeds.steps[s])
+        out.append((corners, priorities))
+    return out
+
+
+def _init_library(folder: str, grown, seeds: Seeds, ws: np.ndarray) -> str:
+    """Writes FOLDER/init, where each seed's network is its library's best policy for
+    its new w (max_i w . v_i, SFOLS's reuse), and returns its path."""
+    rows = []
+    for s, w in enumerate(ws):
+        best = int(np.argmax(linear_support.library_value_each(w, seeds.steps[s])))
+        rows.append(grown.members[seeds.sources[s][best]].params)
+    params = jax.tree.map(lambda *xs: np.stack([x[s] for s, x in enumerate(xs)]), *rows)
+    member = grown.members[0]
+    first = grown._replace(members=(member._replace(params=params, policies=ws[:, None]),))
+    path = os.path.join(folder, "init")
+    library.save(path, first)
+    return path
+
+
+def _member(folder: str, seeds: Seeds, active: np.ndarray, grown) -> library.Library:
+    """The iteration's trained networks as a one-member library, where a done seed's slot
+    holds its last new policy (params and w) instead."""
+    lib = library.load(os.path.join(folder, "library"))
+    member = lib.members[0]
+    params, policies = member.params, np.array(member.policies)
+    for s in np.flatnonzero(~active):
+        if seeds.last[s] >= 0:
+            old = grown.members[seeds.last[s]]
+            params = jax.tree.map(lambda x, y, s=s: _set_row(x, s, y[s]), params, old.params)
+            policies[s] = old.policies[s]
+    return lib._replace(members=(member._replace(params=params, policies=policies),))
+
+
+def _set_row(x, s: int, row) -> np.ndarray:
+    out = np.array(x)
+    out[s] = row
+    return out
+
+
+def _key(settings, k: int, what: str) -> jax.Array:
+    salt = {"value": 0, "front": 1, "test": 2, "gpi_ls": 3}[what]
+    return jax.random.fold_in(jax.random.fold_in(jax.random.key(settings.seed), k), salt)
+
+
+def _score(settings, build: Build, grown, record: dict, optimal: dict, k: int) -> dict:
+    """The oracle's answers (the new policies' value vectors) and GPI over every seed's
+    library: its front, EUM, hypervolume, and against the optima where they are known."""
+    gamma, n = settings.discount, build.value_episodes
+    own = np.asarray(record["w"])[:, None]  # each seed's library, its new policy in it
+    v = library.value_vectors(grown, own, _key(settings, k, "value"), n, gamma)[:, 0]
+    front = library.value_vectors(grown, build.eval_weights, _key(settings, k, "front"), n, gamma)
+    out = {
+        "v": v.tolist(),
+        "front": front.tolist(),
+        "eum": [morl_metrics.expected_utility(f, build.eval_weights) for f in front],
+        "hypervolume": [morl_metrics.hypervolume(f, build.ref_point) for f in front],
+    }
+    if "eval_weights" in optimal:
+        out["max_utility_loss"] = [
+            morl_metrics.max_utility_loss(f, build.eval_weights, optimal["eval_weights"])
+            for f in front
+        ]
+    if len(build.test_tasks):
+        returns = library.evaluate(
+            grown, build.test_tasks, _key(settings, k, "test"), n, discount=gamma
+        ).mean(axis=2)  # [S, T]
+        out["test_return"] = returns.mean(axis=1).tolist()
+        if "test_tasks" in optimal:
+            out["of_optimal"] = (returns.mean(axis=1) / np.mean(optimal["test_tasks"])).tolist()
+    return out
+
+
+def _advance(seeds: Seeds, record: dict, k: int) -> None:
+    """Adds the record's calls to the active seeds' steps."""
+    for s, active in enumerate(record["active"]):
+        if active:
+            step = linear_support.Step(
+                np.asarray(record["w"][s]), np.asarray(record["v"][s]), record["priority"][s]
+            )
+            seeds.steps[s].append(step)
+            seeds.sources[s].append(k)
+            seeds.last[s] = k
+        else:
+            seeds.done[s] = True
+
+
+def _optima(settings, build: Build) -> dict:
+    """Exact optimal returns of the evaluation weights and test tasks, and the exact convex
+    coverage set if asked, where the environment is tabular; {} elsewhere."""
+    env = settings.eval_env
+    if not exact.is_tabular(env):
+        return {}
+    table = exact.tabulate(env)
+    out = {"eval_weights": exact.optimal_returns(env, build.eval_weights, settings.discount, table)}
+    if len(build.test_tasks):
+        out["test_tasks"] = exact.optimal_returns(env, build.test_tasks, settings.discount, table)
+    if build.exact_ccs:
+        calls = linear_support.exact_ccs(env, settings.discount)
+        values = np.asarray([s.v for s in calls])
+        out["ccs"] = values[morl_metrics.convex_coverage_set(values)]
+    return out
+
+
+def _results(settings, build: Build, seeds: Seeds, records: list, optimal: dict) -> dict:
+    """results.json: per iteration, each metric's mean and sem over seeds beside the
+    environment steps and seconds spent so far; each seed's calls; the exact CCS found."""
+    per_iteration = settings.total_transitions
+    steps = np.cumsum([np.asarray(r["active"]) * per_iteration for r in records], axis=0)
+    seconds = np.cumsum([r["seconds"] for r in records])
+    curves = []
+    for k, r in enumerate(records):
+        row = {"iteration": k, "env_steps": metrics.mean_sem(steps[k]), "seconds": seconds[k]}
+        for name in ("eum", "hypervolume", "max_utility_loss", "test_return", "of_optimal"):
+            if name in r:
+                row[name] = metrics.mean_sem(r[name])
+        curves.append(row)
+    out = {
+        "method": build.method,
+        "num_seeds": settings.num_seeds,
+        "transitions_per_policy": per_iteration,
+        "discount": settings.discount,
+        "eval_weights": build.eval_weights.tolist(),
+        "ref_point": build.ref_point.tolist(),
+        "curves": curves,
+        "final": curves[-1],
+        "per_seed": [
+            {
+                "w": [s.w.tolist() for s in calls],
+                "v": [s.v.tolist() for s in calls],
+                "priority": [s.priority for s in calls],
+                "env_steps": int(steps[-1][i]),
+            }
+            for i, calls in enumerate(seeds.steps)
+        ],
+        "fronts": records[-1]["front"],
+        "wall_s": float(seconds[-1]),
+    }
+    if "ccs" in optimal:
+        ccs = optimal["ccs"]
+        found = [_found(ccs, np.asarray(f)) for f in records[-1]["front"]]
+        out["exact_ccs"] = {"points": ccs.tolist(), "found": metrics.mean_sem(found)}
+    return out
+
+
+def _found(ccs: np.ndarray, front: np.ndarray, atol: float = 1e-3) -> int:
+    """How many points of the exact CCS [N, D] the front [K, D] holds (each within atol)."""
+    gaps = np.abs(ccs[:, None, :] - front[None, :, :]).max(axis=-1)
+    return int(np.sum(gaps.min(axis=1) <= atol))
+
+
+def _read(path: str) -> dict:
+    import json
+
+    with open(path) as f:
+        return json.load(f)

@@ -1,0 +1,56 @@
+"""Which task vector w a library asks for next: SFOLS, GPI-LS, and SFOLS's baselines.
+
+  sfols     Alegre, Bazzan and da Silva (ICML 2022): the simplex's extremes, then the
+            corner weight of V_S of largest optimistic improvement (`linear_support`).
+  gpi_ls    Alegre et al. (AAMAS 2023): the same corners, prioritised by how much GPI over
+            the library already earns there beyond V_S (its values come from episodes of
+            GPI's policy, so the caller supplies them).
+  random    a w drawn uniformly from the simplex (Dirichlet(1, ..., 1)) every time.
+  extremes  the D one-hot w's, then nothing.
+
+Each seed keeps its own calls (`linear_support.Step`); `propose` returns what the method
+may ask next with the priorities it knows, `pick` the one asked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sfagents.library_building import linear_support
+
+METHODS = ("sfols", "gpi_ls", "random", "extremes")
+
+
+def propose(
+    method: str, steps: list, num_features: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The candidate weights [M, D] (M may be 0) and their priorities [M]; None for GPI-LS's
+    corners, whose priorities need GPI's value there (`gpi_priorities`)."""
+    if method == "random":
+        return rng.dirichlet(np.ones(num_features))[None], np.array([np.inf])
+    extremes = linear_support.pending_extremes(steps, num_features)[:1]
+    if method == "extremes" or len(extremes):
+        return extremes, np.full(len(extremes), np.inf)
+    corners = linear_support.new_corners(steps)
+    if method == "sfols":
+        gains = [linear_support.optimistic_improvement(w, steps) for w in corners]
+        return corners, np.asarray(gains, np.float64).reshape(-1)
+    return corners, None
+
+
+def gpi_priorities(corners: np.ndarray, gpi_values: np.ndarray, steps: list) -> np.ndarray:
+    """GPI-LS's priorities [M]: w . v_GPI(w) - V_S(w), with gpi_values [M, D] the value
+    vectors of GPI's policy over the library for each corner w [M, D]."""
+    return np.sum(corners * gpi_values, axis=1) - linear_support.library_value(corners, steps)
+
+
+def pick(
+    candidates: np.ndarray, priorities: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, float] | None:
+    """The candidate of largest priority (the first of equals) if it exceeds `tolerance`."""
+    if len(candidates) == 0:
+        return None
+    best = int(np.argmax(priorities))
+    if not priorities[best] > tolerance:
+        return None
+    return np.asarray(candidates[best], np.float64), float(priorities[best])
