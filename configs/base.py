@@ -135,6 +135,7 @@ def get_config() -> ml_collections.ConfigDict:
     c.learner.replay_capacity = 0  # 0: no replay (reference); else buffer size per seed
     c.learner.replay_batch_size = 32  # items sampled per update when replay is on
     c.learner.replay_min_size = 1000  # items stored before the first update with replay
+    c.learner.replay_updates = 1  # with replay: gradient steps per fresh batch, each sampled
     c.learner.target_period = 0  # 0: no target network (reference); else copy period
 
     c.train = ml_collections.ConfigDict()

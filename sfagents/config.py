@@ -141,6 +141,13 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
         replay_batch_size=get_int(c, "learner.replay_batch_size", 1),
         replay_min_size=get_int(c, "learner.replay_min_size", 1),
         target_period=get_int(c, "learner.target_period", 0),
+        replay_updates=get_int(c, "learner.replay_updates", 1),
+    )
+    check(
+        "learner.replay_updates",
+        learner.replay_updates,
+        learner.replay_updates == 1 or learner.replay_capacity > 0,
+        "1 without replay (learner.replay_capacity=0); more only with a replay buffer",
     )
     batch = num_envs * unroll
     if learner.replay_capacity:

@@ -44,6 +44,7 @@ class LearnerConfig(NamedTuple):
     replay_batch_size: int = 32
     replay_min_size: int = 1000
     target_period: int = 0
+    replay_updates: int = 1  # steps per fresh batch, each on its own sample (replay only)
 
 
 FROZEN = "frozen"  # a top-level params entry the optimiser leaves as it is
@@ -123,16 +124,33 @@ def init(
 def update(
     agent: Agent, cfg: LearnerConfig, state: LearnerState, batch: Transition, key: jax.Array
 ) -> tuple[LearnerState, dict]:
-    """One learner step on a fresh batch of transitions [B].
+    """One learner step on a fresh batch of transitions [B] (with replay: the batch is
+    stored and `replay_updates` steps each train on their own sample).
 
     Returns the new state and metrics (`loss` and the agent's own), computed
-    on the batch that was trained on.
+    on the batch that was trained on (their mean over the steps).
     """
+    if cfg.replay_capacity > 0:
+        state = state._replace(replay=replay.add(state.replay, batch))
+        if cfg.replay_updates > 1:
+
+            def one(state, key):
+                sample = replay.sample(state.replay, key, cfg.replay_batch_size)
+                return _step(agent, cfg, state, sample)
+
+            keys = jax.random.split(key, cfg.replay_updates)
+            state, metrics = jax.lax.scan(one, state, keys)
+            return state, jax.tree.map(lambda m: jnp.mean(m, axis=0), metrics)
+        batch = replay.sample(state.replay, key, cfg.replay_batch_size)
+    return _step(agent, cfg, state, batch)
+
+
+def _step(
+    agent: Agent, cfg: LearnerConfig, state: LearnerState, batch: Transition
+) -> tuple[LearnerState, dict]:
+    """One optax step on `batch` (held back while the buffer is short of replay_min_size)."""
     opt = optimizer(cfg)
     buffer = state.replay
-    if cfg.replay_capacity > 0:
-        buffer = replay.add(buffer, batch)
-        batch = replay.sample(buffer, key, cfg.replay_batch_size)
     target = state.target_params if cfg.target_period > 0 else state.params
     target = jax.lax.stop_gradient(target)
     if agent.fit is not None:  # not gradient-trained: the agent updates its own params

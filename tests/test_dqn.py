@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sfagents import learner
+from sfagents import learner, replay
 from sfagents.agents import dqn
 from sfagents.envs.scavenger import Scavenger
 from sfagents.types import Transition
@@ -114,3 +114,42 @@ def test_target_network_is_copied_every_period_and_replay_waits_for_min_size():
         state, _ = step(state, jax.random.key(i))
         assert _tree_equal(state.target_params, state.params) == (int(state.num_updates) == 3)
     assert int(state.replay.size) == 40 and int(state.replay.position) == 0
+
+
+def test_replay_updates_take_that_many_sampled_steps_per_fresh_batch():
+    """replay_updates=3: one call stores the batch once and takes three steps, each on its
+    own sample, the same as three steps of a learner that stores nothing new in between."""
+    agent = dqn.make(INPUTS)
+    base = dict(learning_rate=1e-3, replay_capacity=40, replay_batch_size=8, replay_min_size=10)
+    batch = _batch(jax.random.key(3))
+    example = jax.tree.map(lambda x: x[0], batch)
+    three = learner.LearnerConfig(**base, replay_updates=3)
+    state = learner.init(agent, three, jax.random.key(0), example)
+    after, metrics = jax.jit(lambda s, k: learner.update(agent, three, s, batch, k))(
+        state, jax.random.key(5)
+    )
+    assert int(after.num_updates) == 3 and int(after.replay.size) == 10
+    assert metrics["loss"].shape == ()
+    one = learner.LearnerConfig(**base)
+    manual = state._replace(replay=replay.add(state.replay, batch))
+    for key in jax.random.split(jax.random.key(5), 3):
+        sample = replay.sample(manual.replay, key, 8)
+        manual, _ = learner._step(agent, one, manual, sample)
+    # equal up to float32 rounding: one compiled scan against three eager steps
+    jax.tree.map(
+        lambda x, y: np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7),
+        after.params,
+        manual.params,
+    )
+    assert not _tree_equal(after.params, state.params)
+
+
+def test_replay_updates_without_replay_are_refused():
+    from configs import base
+    from sfagents import config as config_lib
+    from sfagents.checks import ConfigError
+
+    c = base.get_config()
+    c.learner.replay_updates = 4
+    with pytest.raises(ConfigError, match="config.learner.replay_updates=4 is invalid"):
+        config_lib.validate(c)
