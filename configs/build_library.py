@@ -3,7 +3,8 @@
   python -m launch.main --config=configs/build_library.py:env=deep_sea_treasure,method=sfols \
       --workdir=runs/build_dst_sfols
 
-env: four_room, deep_sea_treasure or minecart; method: sfols, gpi_ls, random or extremes.
+env: four_room, deep_sea_treasure or minecart; method: sfols, gpi_ls, random or extremes;
+weights=FILE: the evaluation weights, a JSON list of task vectors (default: the lattice).
 Every iteration trains one new SF policy per seed for the w its method asks (train.* is
 that policy's budget) and scores GPI over the library so far: EUM over the evaluation
 weights, hypervolume above the reference point, and, where the environment is tabular,
@@ -17,6 +18,8 @@ the maximum utility loss and the test tasks' return against the exact optima.
                      example.
 """
 
+import json
+
 import ml_collections
 
 from configs import base, mo_env
@@ -27,18 +30,18 @@ SETTINGS = {
         episodes=2000, max_policies=12, value_episodes=1, exact_ccs=False,
     ),
     "deep_sea_treasure": dict(
-        gamma=0.99, ref_point=(0.0, -25.0), test_tasks=(), episodes=400, max_policies=12,
-        value_episodes=1, exact_ccs=True, kwargs=dict(float_state=True),
+        gamma=0.99, ref_point=(0.0, -25.0), test_tasks=(), episodes=200, max_policies=12,
+        value_episodes=1, exact_ccs=True,
     ),
     "minecart": dict(
         gamma=0.98, ref_point=(0.0, 0.0, -200.0), test_tasks=(), episodes=100, max_policies=8,
-        value_episodes=10, exact_ccs=False,
+        value_episodes=5, exact_ccs=False, eval_divisions=5,
     ),
 }  # fmt: skip
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/build_library.py", allowed=("env", "method"))
+    c, pairs = base.make(arg, "configs/build_library.py", allowed=("env", "method", "weights"))
     env = pairs.get("env", "deep_sea_treasure")
     if env not in SETTINGS:
         raise ValueError(
@@ -63,6 +66,10 @@ def get_config(arg: str | None = None):
     c.build.ref_point = s["ref_point"]
     c.build.value_episodes = s["value_episodes"]
     c.build.exact_ccs = s["exact_ccs"]
+    c.build.eval_divisions = s.get("eval_divisions", 10)
+    if "weights" in pairs:  # a JSON list of evaluation weights, e.g. another tool's
+        with open(pairs["weights"]) as f:
+            c.build.eval_weights = tuple(tuple(float(x) for x in w) for w in json.load(f))
     if "quick" in (arg or "").split(","):
         c.train.num_episodes = c.train.eval_every_episodes = 40
         c.build.max_policies = 4

@@ -208,7 +208,11 @@ def _gpi_priorities(settings, build: Build, grown, seeds: Seeds, proposals, k: i
         if len(corners):
             tasks[s] = np.concatenate([corners, np.repeat(corners[:1], width - len(corners), 0)])
     vectors = library.value_vectors(
-        grown, tasks, _key(settings, k, "gpi_ls"), build.value_episodes, settings.discount
+        _padded(grown, build),
+        tasks,
+        _key(settings, k, "gpi_ls"),
+        build.value_episodes,
+        settings.discount,
     )
     out = []
     for s, (corners, priorities) in enumerate(proposals):
@@ -247,6 +251,14 @@ def _member(folder: str, seeds: Seeds, active: np.ndarray, grown) -> library.Lib
     return lib._replace(members=(member._replace(params=params, policies=policies),))
 
 
+def _padded(grown, build: Build):
+    """The library with its last member repeated up to `max_policies` members: GPI over it
+    acts and scores exactly as over `grown` (a repeated policy never changes a max), and
+    every iteration's evaluation is then the same program, compiled once."""
+    extra = build.max_policies - len(grown.members)
+    return grown._replace(members=grown.members + (grown.members[-1],) * max(0, extra))
+
+
 def _set_row(x, s: int, row) -> np.ndarray:
     out = np.array(x)
     out[s] = row
@@ -262,6 +274,7 @@ def _score(settings, build: Build, grown, record: dict, optimal: dict, k: int) -
     """The oracle's answers (the new policies' value vectors) and GPI over every seed's
     library: its front, EUM, hypervolume, and against the optima where they are known."""
     gamma, n = settings.discount, build.value_episodes
+    grown = _padded(grown, build)
     own = np.asarray(record["w"])[:, None]  # each seed's library, its new policy in it
     v = library.value_vectors(grown, own, _key(settings, k, "value"), n, gamma)[:, 0]
     front = library.value_vectors(grown, build.eval_weights, _key(settings, k, "front"), n, gamma)
