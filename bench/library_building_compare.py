@@ -41,6 +41,9 @@ _BASELINE = flags.DEFINE_string("baseline", None, "run_gpi_ls.py's output JSON."
 _WORKDIR = flags.DEFINE_string("workdir", None, "sfagents' run directory.", required=True)
 _METHOD = flags.DEFINE_string("method", "gpi_ls", "build.method.")
 _SEEDS = flags.DEFINE_integer("seeds", 3, "Seeds (the baseline's curves must hold them all).")
+_OURS_ONLY = flags.DEFINE_bool(
+    "ours_only", False, "Run sfagents' side only (the baseline may be running)."
+)
 _OVERRIDES = flags.DEFINE_multi_string("override", [], "more --config.FIELD=VALUE for ours.")
 
 
@@ -130,6 +133,8 @@ def main(argv):
     del argv
     with open(_BASELINE.value) as f:
         baseline = json.load(f)
+    if _OURS_ONLY.value:
+        return run_ours(baseline)
     if len(baseline["curves"]) != _SEEDS.value:
         raise SystemExit(f"--baseline holds {len(baseline['curves'])} seeds, not {_SEEDS.value}")
     run_ours(baseline)
