@@ -202,7 +202,8 @@ def _gpi_priorities(settings, build: Build, grown, seeds: Seeds, proposals, k: i
     """GPI-LS's priorities: GPI's value vectors at every seed's corners in one batch
     ([S, M, D], padded with the seed's first corner, or the uniform w)."""
     D = settings.env.num_features
-    width = max(1, max(len(c) for c, _ in proposals))
+    most = max(len(c) for c, _ in proposals)
+    width = 1 << max(0, most - 1).bit_length()  # a power of two: few shapes, few compiles
     tasks = np.full((settings.num_seeds, width, D), 1.0 / D)
     for s, (corners, _) in enumerate(proposals):
         if len(corners):
