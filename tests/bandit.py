@@ -12,11 +12,9 @@ import numpy as np
 
 from sfagents.envs import Environment, TimeStep
 
-# Four points on the convex hull (the CCS) and two that no w prefers.
-POINTS = np.array(
-    [[1.0, 0.0], [0.9, 0.4], [0.6, 0.8], [0.0, 1.0], [0.4, 0.4], [0.5, 0.55]], np.float32
-)
-CCS = POINTS[:4]
+# Three points on the convex hull (the CCS) and two that no w prefers.
+POINTS = np.array([[1.0, 0.0], [0.6, 0.8], [0.0, 1.0], [0.4, 0.4], [0.5, 0.55]], np.float32)
+CCS = POINTS[:3]
 
 
 class State(NamedTuple):

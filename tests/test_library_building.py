@@ -77,8 +77,8 @@ def test_learned_sfols_asks_what_exact_ols_asks_and_resumes_to_the_same_numbers(
     np.testing.assert_allclose(lib.policies[0], [s.w for s in exact], atol=1e-6)
 
     iterations = os.path.join(workdir, "iterations")
-    os.remove(os.path.join(iterations, "3", "record.json"))  # trained, not yet scored
-    for k in range(4, len(exact)):
+    os.remove(os.path.join(iterations, "2", "record.json"))  # trained, not yet scored
+    for k in range(3, len(exact)):
         shutil.rmtree(os.path.join(iterations, str(k)))  # not even trained
     os.remove(os.path.join(workdir, "results.json"))
     again = builder.run(config, workdir, builder.validate(config), progress=False)

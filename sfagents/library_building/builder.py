@@ -164,10 +164,11 @@ def run(config, workdir: str, checked, progress: bool = True) -> dict:
         if "v" not in record:  # a new iteration: scored, then recorded
             record.update(_score(settings, build, grown, record, optimal, k))
             record["seconds"] = time.time() - start
-            library.save(os.path.join(workdir, "library"), grown)
             metrics.write_json(record_path, record)
         _advance(seeds, record, k)
         records.append(record)
+    if grown is not None:  # rebuilt from the iterations on a resume, so written once
+        library.save(os.path.join(workdir, "library"), grown)
     results = _results(settings, build, seeds, records, optimal)
     metrics.write_json(os.path.join(workdir, "results.json"), results)
     return results
