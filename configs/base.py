@@ -112,6 +112,10 @@ def get_config() -> ml_collections.ConfigDict:
     c.build.value_episodes = 1  # greedy episodes per value vector (1 where nothing is random)
     c.build.exact_ccs = False  # also solve the exact CCS (tabular environments) to compare
     c.build.reuse = True  # a new policy's network starts from the library's best for its w
+    # (): the simplex; else sign vectors s, each adding the face {s * u : u on the simplex}
+    # (e.g. ((1, 1), (1, -1), (-1, 1)): tasks with negative weights, Fig. 6's circle)
+    c.build.faces = ()
+    c.build.test_discount = 0.0  # gamma of the test tasks' returns; 0: learner.discount
 
     c.network = ml_collections.ConfigDict()
     c.network.hidden = (64, 128)  # ReLU torso widths

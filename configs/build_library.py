@@ -3,7 +3,8 @@
   python -m launch.main --config=configs/build_library.py:env=deep_sea_treasure,method=sfols \
       --workdir=runs/build_dst_sfols
 
-env: four_room, deep_sea_treasure or minecart; method: sfols, gpi_ls, random or extremes;
+env: four_room, deep_sea_treasure, minecart or scavenger; method: sfols, gpi_ls, random or
+extremes;
 weights=FILE: the evaluation weights, a JSON list of task vectors (default: the lattice).
 Every iteration trains one new SF policy per seed for the w its method asks (train.* is
 that policy's budget) and scores GPI over the library so far: EUM over the evaluation
@@ -16,11 +17,15 @@ the maximum utility loss and the test tasks' return against the exact optima.
                      example; the learned front against the exact convex coverage set.
   minecart           gamma 0.98 and the reference point (0, 0, -200) of morl-baselines'
                      example.
+  scavenger          Fig. 6's protocol: GPI's undiscounted return on the 19 test tasks;
+                     linear support on the three quadrants of their circle (`build.faces`),
+                     each policy 10,000 episodes, as Fig. 6A's sets spend per policy.
 """
 
 import json
 
 import ml_collections
+import numpy as np
 
 from configs import base, mo_env
 
@@ -38,15 +43,58 @@ SETTINGS = {
         value_episodes=5, exact_ccs=False, eval_divisions=5,
     ),
 }  # fmt: skip
+# Scavenger under Fig. 6's protocol: the 19 test tasks, undiscounted 50-step returns, each
+# policy the budget Fig. 6A's sets spend per policy (10,000 episodes); linear support on
+# the three quadrants of the tasks' circle (u = (sin theta, cos theta), theta in -90..180).
+SCAVENGER = dict(
+    gamma=0.9, ref_point=(-1.0, -1.0), episodes=10_000, max_policies=6, value_episodes=100,
+    faces=((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0)),
+)  # fmt: skip
+
+
+def _fig6_weights():
+    """Fig. 6's 19 directions on the L1 circle: the weights EUM is taken over."""
+    from sfagents import gpi_eval
+
+    u = gpi_eval.fig6_tasks()
+    return tuple(tuple(round(float(x), 6) for x in w / np.abs(w).sum()) for w in u)
+
+
+def _scavenger(c, pairs):
+    from sfagents import gpi_eval
+
+    s = SCAVENGER
+    c.job = "build_library"
+    c.agent = "sf"
+    c.env.w = ()
+    c.train.num_episodes = c.train.eval_every_episodes = s["episodes"]
+    c.train.final_eval_episodes = 0
+    c.build.method = pairs.get("method", "sfols")
+    c.build.max_policies = s["max_policies"]
+    c.build.faces = s["faces"]
+    c.build.eval_weights = _fig6_weights()
+    c.build.test_tasks = tuple(tuple(float(x) for x in w) for w in gpi_eval.fig6_tasks())
+    c.build.test_discount = 1.0
+    c.build.ref_point = s["ref_point"]
+    c.build.value_episodes = s["value_episodes"]
+    return c
 
 
 def get_config(arg: str | None = None):
     c, pairs = base.make(arg, "configs/build_library.py", allowed=("env", "method", "weights"))
     env = pairs.get("env", "deep_sea_treasure")
-    if env not in SETTINGS:
+    if env not in (*SETTINGS, "scavenger"):
         raise ValueError(
-            f"configs/build_library.py argument env={env!r} is invalid: allowed {list(SETTINGS)}"
+            f"configs/build_library.py argument env={env!r} is invalid: allowed "
+            f"{[*SETTINGS, 'scavenger']}"
         )
+    if env == "scavenger":
+        c = _scavenger(c, pairs)
+        if "quick" in (arg or "").split(","):
+            c.train.num_episodes = c.train.eval_every_episodes = 40
+            c.build.max_policies = 3
+            c.build.value_episodes = 4
+        return c
     s = SETTINGS[env]
     c.job = "build_library"
     c.agent = "sf"

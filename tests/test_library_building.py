@@ -209,3 +209,37 @@ def test_gpi_ls_ends_with_the_ccs_in_no_more_calls_than_ols(tmp_path):
         np.testing.assert_allclose(distinct, np.unique(np.round(CCS, 5), axis=0), atol=1e-5)
         assert len(seed["w"]) <= 2 * len(CCS) - 1
         assert all(p > 1e-3 for p in seed["priority"])
+
+
+def test_sfols_over_signed_faces_covers_every_weight_of_those_faces():
+    """With faces ((1, 1), (-1, 1)) (the weights with w_2 >= 0, on the L1 circle) and an exact
+    oracle, SFOLS's calls end with a set that is optimal for every weight of both faces,
+    including the points only a negative w_1 prefers; it asks no weight off the faces."""
+    points = np.array([[1.0, 0.0], [0.6, 0.8], [0.0, 1.0], [-0.5, 0.95], [-1.0, 0.2], [0.3, -1]])
+    faces = np.array([[1.0, 1.0], [-1.0, 1.0]])
+    steps = []
+    for _ in range(30):
+        candidates, gains = methods.propose("sfols", steps, 2, None, faces)
+        choice = methods.pick(candidates, gains, tolerance=1e-9)
+        if choice is None:
+            break
+        w, gain = choice
+        steps.append(linear_support.Step(w, points[np.argmax(points @ w)], gain))
+    asked = np.asarray([s.w for s in steps])
+    assert np.all(asked[:, 1] >= -1e-12) and np.allclose(np.abs(asked).sum(1), 1.0)
+    a = np.linspace(-1, 1, 2001)
+    ws = np.stack([a, 1 - np.abs(a)], axis=1)
+    found = np.asarray([s.v for s in steps])
+    np.testing.assert_allclose(np.max(ws @ found.T, 1), np.max(ws @ points.T, 1), atol=1e-9)
+    assert {tuple(v) for v in found} == {(1, 0), (0.6, 0.8), (0, 1), (-0.5, 0.95), (-1, 0.2)}
+
+
+@pytest.mark.parametrize("env", ["four_room", "deep_sea_treasure", "minecart", "scavenger"])
+def test_every_build_library_config_validates(env):
+    from configs import build_library
+
+    settings, build = builder.validate(build_library.get_config(f"env={env},method=gpi_ls"))
+    assert build.method == "gpi_ls" and settings.options.policies[0][0][0] == 1.0
+    if env == "scavenger":  # Fig. 6's 19 tasks, scored undiscounted, on three quadrants
+        assert build.test_tasks.shape == (19, 2) and build.test_discount == 1.0
+        assert build.faces.shape == (3, 2) and np.allclose(np.abs(build.eval_weights).sum(1), 1)

@@ -56,6 +56,8 @@ class Build(NamedTuple):
     value_episodes: int
     exact_ccs: bool
     reuse: bool
+    faces: np.ndarray | None  # [F, D] sign vectors; None: the simplex
+    test_discount: float
 
 
 def iteration_config(config, policies, init: str = "") -> ml_collections.ConfigDict:
@@ -78,7 +80,14 @@ def validate(config) -> tuple[config_lib.Settings, Build]:
     one_hots = [[[float(i == j) for j in range(d)]] for i in range(get_int(config, "num_seeds", 1))]
     settings = config_lib.validate(iteration_config(config, one_hots))
     check("build.method", c.method, c.method in methods.METHODS, f"one of {list(methods.METHODS)}")
-    weights = _vectors(c.eval_weights, "build.eval_weights", d, simplex=True)
+    faces = _vectors(c.faces, "build.faces", d)
+    check(
+        "build.faces",
+        c.faces,
+        bool(np.all(np.abs(faces) == 1)) and len(np.unique(faces, axis=0)) == len(faces),
+        f"() or distinct sign vectors of {d} entries, each +1 or -1",
+    )
+    weights = _vectors(c.eval_weights, "build.eval_weights", d, simplex=not len(faces))
     if len(weights) == 0:
         weights = morl_metrics.simplex_lattice(d, get_int(config, "build.eval_divisions", 1))
     ref = np.asarray(c.ref_point, np.float64) if isinstance(c.ref_point, tuple | list) else None
@@ -98,6 +107,10 @@ def validate(config) -> tuple[config_lib.Settings, Build]:
         value_episodes=get_int(config, "build.value_episodes", 1),
         exact_ccs=bool(c.exact_ccs),
         reuse=bool(c.reuse),
+        faces=faces if len(faces) else None,
+        test_discount=get_float(config, "build.test_discount", 0.0, 1.0)
+        if c.test_discount
+        else settings.discount,
     )
 
 
@@ -184,7 +197,7 @@ def _choose(config, build: Build, seeds: Seeds, grown, settings, k: int):
         proposals.append(
             (np.zeros((0, D)), np.zeros(0))
             if seeds.done[s]
-            else methods.propose(build.method, seeds.steps[s], D, rng)
+            else methods.propose(build.method, seeds.steps[s], D, rng, build.faces)
         )
     if build.method == "gpi_ls" and any(p is None for _, p in proposals):
         proposals = _gpi_priorities(settings, build, grown, seeds, proposals, k)
@@ -293,7 +306,7 @@ def _score(settings, build: Build, grown, record: dict, optimal: dict, k: int) -
         ]
     if len(build.test_tasks):
         returns = library.evaluate(
-            grown, build.test_tasks, _key(settings, k, "test"), n, discount=gamma
+            grown, build.test_tasks, _key(settings, k, "test"), n, discount=build.test_discount
         ).mean(axis=2)  # [S, T]
         out["test_return"] = returns.mean(axis=1).tolist()
         if "test_tasks" in optimal:
@@ -324,7 +337,7 @@ def _optima(settings, build: Build) -> dict:
     table = exact.tabulate(env)
     out = {"eval_weights": exact.optimal_returns(env, build.eval_weights, settings.discount, table)}
     if len(build.test_tasks):
-        out["test_tasks"] = exact.optimal_returns(env, build.test_tasks, settings.discount, table)
+        out["test_tasks"] = exact.optimal_returns(env, build.test_tasks, build.test_discount, table)
     if build.exact_ccs:
         calls = linear_support.exact_ccs(env, settings.discount)
         values = np.asarray([s.v for s in calls])

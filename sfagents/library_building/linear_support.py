@@ -143,12 +143,17 @@ def next_weight(
     return corners[best], float(gains[best])
 
 
-def pending_extremes(steps: list[Step], num_features: int) -> np.ndarray:
-    """The one-hot weights [M, D] not asked yet: linear support asks them first, since
-    until then no hull of the asked weights holds every corner."""
-    return np.asarray(
-        [e for e in np.eye(num_features) if not any(np.allclose(e, s.w) for s in steps)]
-    ).reshape(-1, num_features)
+def pending_extremes(steps: list[Step], num_features: int, faces=None) -> np.ndarray:
+    """The one-hot weights [M, D] not asked yet (signed by each sign vector of `faces`
+    [F, D], face by face, once each; None: the simplex's): linear support asks them first,
+    since until then no hull of the asked weights holds every corner."""
+    faces = np.ones((1, num_features)) if faces is None else np.asarray(faces, np.float64)
+    out = []
+    for e in (signs[:, None] * np.eye(num_features) for signs in faces):
+        for w in e:
+            if not any(np.allclose(w, x) for x in [*(s.w for s in steps), *out]):
+                out.append(w)
+    return np.asarray(out, np.float64).reshape(-1, num_features)
 
 
 def new_corners(steps: list[Step]) -> np.ndarray:
@@ -157,6 +162,15 @@ def new_corners(steps: list[Step]) -> np.ndarray:
     asked = np.asarray([s.w for s in steps])
     keep = [not np.any(np.all(np.abs(asked - w) <= 1e-7, axis=1)) for w in corners]
     return corners[np.asarray(keep, bool)].reshape(-1, asked.shape[1])
+
+
+def on_face(steps: list[Step], signs) -> list[Step]:
+    """The calls seen from the face {signs * u : u on the simplex} of the L1 sphere: every
+    w and v mirrored by `signs` [D] (+1 or -1), which keeps each w . v. Linear support on a
+    face is linear support on the simplex over the mirrored calls; an asked weight off the
+    face never enters its optimistic bound (its mirror sums to less than 1)."""
+    signs = np.asarray(signs, np.float64)
+    return [Step(signs * s.w, signs * s.v, s.priority) for s in steps]
 
 
 def library_value(w, steps: list[Step]) -> np.ndarray:

@@ -22,19 +22,33 @@ METHODS = ("sfols", "gpi_ls", "random", "extremes")
 
 
 def propose(
-    method: str, steps: list, num_features: int, rng: np.random.Generator
+    method: str, steps: list, num_features: int, rng: np.random.Generator, faces=None
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """The candidate weights [M, D] (M may be 0) and their priorities [M]; None for GPI-LS's
-    corners, whose priorities need GPI's value there (`gpi_priorities`)."""
+    corners, whose priorities need GPI's value there (`gpi_priorities`).
+
+    `faces` [F, D]: sign vectors; the weights searched are {s * u : u on the simplex} for
+    each sign vector s (None: the simplex alone), e.g. the three quadrants of Fig. 6's
+    task circle. Each face is searched as the simplex over the mirrored calls
+    (`linear_support.on_face`)."""
+    faces = np.ones((1, num_features)) if faces is None else np.asarray(faces, np.float64)
     if method == "random":
-        return rng.dirichlet(np.ones(num_features))[None], np.array([np.inf])
-    extremes = linear_support.pending_extremes(steps, num_features)[:1]
+        signs = faces[rng.integers(len(faces))]
+        return (signs * rng.dirichlet(np.ones(num_features)))[None], np.array([np.inf])
+    extremes = linear_support.pending_extremes(steps, num_features, faces)[:1]
     if method == "extremes" or len(extremes):
         return extremes, np.full(len(extremes), np.inf)
-    corners = linear_support.new_corners(steps)
+    corners, gains = [], []
+    for signs in faces:
+        mirrored = linear_support.on_face(steps, signs)
+        for u in linear_support.new_corners(mirrored):
+            if not any(np.allclose(signs * u, c, atol=1e-7) for c in corners):
+                corners.append(signs * u)
+                if method == "sfols":
+                    gains.append(linear_support.optimistic_improvement(u, mirrored))
+    corners = np.asarray(corners, np.float64).reshape(-1, num_features)
     if method == "sfols":
-        gains = [linear_support.optimistic_improvement(w, steps) for w in corners]
-        return corners, np.asarray(gains, np.float64).reshape(-1)
+        return corners, np.asarray(gains, np.float64)
     return corners, None
 
 
