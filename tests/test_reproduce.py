@@ -573,4 +573,4 @@ def test_the_library_section_reads_each_build_at_its_last_iteration(tmp_path):
     text = "\n".join(lib.section(f))
     assert "| four_room | gpi_ls | 2 | 2000 | 4 | 1.500 ± 0.100 | 3.000 ± 0.100 | n/a |" in text
     paths = lib.draw(str(tmp_path / "runs"), str(tmp_path))
-    assert len(paths) == 6 and all(pathlib.Path(p).stat().st_size > 1000 for p in paths)
+    assert len(paths) == 8 and all(pathlib.Path(p).stat().st_size > 1000 for p in paths)

@@ -22,6 +22,7 @@ RUNS = {
     "four_room": ("sfols", "gpi_ls", "random"),
     "deep_sea_treasure": ("sfols", "gpi_ls", "random"),
     "minecart": ("sfols", "gpi_ls"),
+    "scavenger": ("sfols",),  # against Fig. 6A's sets: docs/library_building.md
 }
 
 
