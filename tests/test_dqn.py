@@ -131,11 +131,16 @@ def test_replay_updates_take_that_many_sampled_steps_per_fresh_batch():
     assert int(after.num_updates) == 3 and int(after.replay.size) == 10
     assert metrics["loss"].shape == ()
     one = learner.LearnerConfig(**base)
-    manual = state._replace(replay=replay.add(state.replay, batch))
-    for key in jax.random.split(jax.random.key(5), 3):
-        sample = replay.sample(manual.replay, key, 8)
-        manual, _ = learner._step(agent, one, manual, sample)
-    # equal up to float32 rounding: one compiled scan against three eager steps
+
+    @jax.jit
+    def manual_steps(state):
+        state = state._replace(replay=replay.add(state.replay, batch))
+        for key in jax.random.split(jax.random.key(5), 3):
+            state, _ = learner._step(agent, one, state, replay.sample(state.replay, key, 8))
+        return state
+
+    manual = manual_steps(state)
+    # equal up to float32 rounding: a scan of three steps against three unrolled ones
     jax.tree.map(
         lambda x, y: np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7),
         after.params,
