@@ -158,8 +158,8 @@ def test_gpi_ls_priority_is_what_gpi_earns_beyond_the_library():
     # GPI under the corner reaches (2, 2): 0.4 * 2 + 0.6 * 2 = 2 against V_S = 1.2
     gains = methods.gpi_priorities(corners, np.array([[2.0, 2.0]]), steps)
     np.testing.assert_allclose(gains, [2.0 - 1.2])
-    assert methods.pick(corners, gains, tolerance=0.5)[1] == pytest.approx(0.8)
-    assert methods.pick(corners, gains, tolerance=0.9) is None
+    assert linear_support.pick(corners, gains, tolerance=0.5)[1] == pytest.approx(0.8)
+    assert linear_support.pick(corners, gains, tolerance=0.9) is None
 
 
 def test_the_methods_ask_the_extremes_first_and_the_baselines_what_they_say():
@@ -220,7 +220,7 @@ def test_sfols_over_signed_faces_covers_every_weight_of_those_faces():
     steps = []
     for _ in range(30):
         candidates, gains = methods.propose("sfols", steps, 2, None, faces)
-        choice = methods.pick(candidates, gains, tolerance=1e-9)
+        choice = linear_support.pick(candidates, gains, tolerance=1e-9)
         if choice is None:
             break
         w, gain = choice

@@ -131,14 +131,12 @@ def _vectors(value, field: str, d: int, simplex: bool = False) -> np.ndarray:
 
 
 class Seeds(NamedTuple):
-    """Where every seed stands: its calls (`linear_support.Step`s) and the iteration
-    that trained each, whether it is done, and the iteration of its last new policy (-1
-    before the first)."""
+    """Where every seed stands: its calls (`linear_support.Step`s), the iteration that
+    trained each, and whether it is done."""
 
     steps: list
     sources: list
     done: np.ndarray
-    last: np.ndarray
 
 
 def run(config, workdir: str, checked, progress: bool = True) -> dict:
@@ -149,7 +147,7 @@ def run(config, workdir: str, checked, progress: bool = True) -> dict:
 
     settings, build = checked
     S = settings.num_seeds
-    seeds = Seeds([[] for _ in range(S)], [[] for _ in range(S)], np.zeros(S, bool), np.full(S, -1))
+    seeds = Seeds([[] for _ in range(S)], [[] for _ in range(S)], np.zeros(S, bool))
     optimal = _optima(settings, build)
     grown, records = None, []
     for k in range(build.max_policies):
@@ -203,7 +201,7 @@ def _choose(config, build: Build, seeds: Seeds, grown, settings, k: int):
         proposals = _gpi_priorities(settings, build, grown, seeds, proposals, k)
     ws, gains = np.zeros((S, D)), np.full(S, -np.inf)
     for s, (candidates, priorities) in enumerate(proposals):
-        choice = methods.pick(candidates, priorities, build.tolerance)
+        choice = linear_support.pick(candidates, priorities, build.tolerance)
         if choice is None:
             seeds.done[s] = True
             ws[s] = seeds.steps[s][-1].w if seeds.steps[s] else np.eye(D)[0]
@@ -259,8 +257,8 @@ def _member(folder: str, seeds: Seeds, active: np.ndarray, grown) -> library.Lib
     member = lib.members[0]
     params, policies = member.params, np.array(member.policies)
     for s in np.flatnonzero(~active):
-        if seeds.last[s] >= 0:
-            old = grown.members[seeds.last[s]]
+        if seeds.sources[s]:
+            old = grown.members[seeds.sources[s][-1]]
             params = jax.tree.map(lambda x, y, s=s: _set_row(x, s, y[s]), params, old.params)
             policies[s] = old.policies[s]
     return lib._replace(members=(member._replace(params=params, policies=policies),))
@@ -281,7 +279,7 @@ def _set_row(x, s: int, row) -> np.ndarray:
 
 
 def _key(settings, k: int, what: str) -> jax.Array:
-    salt = {"value": 0, "front": 1, "test": 2, "gpi_ls": 3}[what]
+    salt = {"front": 1, "test": 2, "gpi_ls": 3}[what]
     return jax.random.fold_in(jax.random.fold_in(jax.random.key(settings.seed), k), salt)
 
 
@@ -290,9 +288,13 @@ def _score(settings, build: Build, grown, record: dict, optimal: dict, k: int) -
     library: its front, EUM, hypervolume, and against the optima where they are known."""
     gamma, n = settings.discount, build.value_episodes
     grown = _padded(grown, build)
-    own = np.asarray(record["w"])[:, None]  # each seed's library, its new policy in it
-    v = library.value_vectors(grown, own, _key(settings, k, "value"), n, gamma)[:, 0]
-    front = library.value_vectors(grown, build.eval_weights, _key(settings, k, "front"), n, gamma)
+    # one batch per seed: its own new w (the oracle's answer), then every evaluation weight
+    own = np.asarray(record["w"])[:, None]
+    weights = np.broadcast_to(build.eval_weights, (len(own), *build.eval_weights.shape))
+    vectors = library.value_vectors(
+        grown, np.concatenate([own, weights], axis=1), _key(settings, k, "front"), n, gamma
+    )
+    v, front = vectors[:, 0], vectors[:, 1:]
     out = {
         "v": v.tolist(),
         "front": front.tolist(),
@@ -323,7 +325,6 @@ def _advance(seeds: Seeds, record: dict, k: int) -> None:
             )
             seeds.steps[s].append(step)
             seeds.sources[s].append(k)
-            seeds.last[s] = k
         else:
             seeds.done[s] = True
 

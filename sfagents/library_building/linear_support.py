@@ -136,11 +136,19 @@ def next_weight(
     if len(extremes):
         return extremes[0], np.inf
     corners = new_corners(steps)
-    gains = [priority(w, steps) for w in corners]
-    best = int(np.argmax(gains)) if gains else -1
-    if best < 0 or gains[best] <= tolerance:
+    return pick(corners, np.asarray([priority(w, steps) for w in corners]), tolerance)
+
+
+def pick(
+    candidates: np.ndarray, priorities: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, float] | None:
+    """The candidate of largest priority (the first of equals) if it exceeds `tolerance`."""
+    if len(candidates) == 0:
         return None
-    return corners[best], float(gains[best])
+    best = int(np.argmax(priorities))
+    if not priorities[best] > tolerance:
+        return None
+    return np.asarray(candidates[best], np.float64), float(priorities[best])
 
 
 def pending_extremes(steps: list[Step], num_features: int, faces=None) -> np.ndarray:

@@ -9,7 +9,7 @@
   extremes  the D one-hot w's, then nothing.
 
 Each seed keeps its own calls (`linear_support.Step`); `propose` returns what the method
-may ask next with the priorities it knows, `pick` the one asked.
+may ask next with the priorities it knows, `linear_support.pick` the one asked.
 """
 
 from __future__ import annotations
@@ -56,15 +56,3 @@ def gpi_priorities(corners: np.ndarray, gpi_values: np.ndarray, steps: list) -> 
     """GPI-LS's priorities [M]: w . v_GPI(w) - V_S(w), with gpi_values [M, D] the value
     vectors of GPI's policy over the library for each corner w [M, D]."""
     return np.sum(corners * gpi_values, axis=1) - linear_support.library_value(corners, steps)
-
-
-def pick(
-    candidates: np.ndarray, priorities: np.ndarray, tolerance: float
-) -> tuple[np.ndarray, float] | None:
-    """The candidate of largest priority (the first of equals) if it exceeds `tolerance`."""
-    if len(candidates) == 0:
-        return None
-    best = int(np.argmax(priorities))
-    if not priorities[best] > tolerance:
-        return None
-    return np.asarray(candidates[best], np.float64), float(priorities[best])
