@@ -16,7 +16,7 @@ import statistics
 import sys
 import time
 
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+os.environ.setdefault("JAX_NUM_CPU_DEVICES", "2")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from absl import app, flags  # noqa: E402
@@ -27,9 +27,9 @@ _PHI_MODEL = flags.DEFINE_string("phi_model", None, "phi_4: a phi_features job's
 
 
 def settings(run: str):
-    from configs import dqn_w3, phi_learning, sf_library
     from sfagents import config
     from sfagents import phi_learning as stages
+    from sfagents.configs import dqn_w3, phi_learning, sf_library
 
     if run == "sf_12":
         c = sf_library.get_config("policies=12")

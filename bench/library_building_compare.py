@@ -56,7 +56,7 @@ def run_ours(baseline: dict) -> None:
     ref = ",".join(str(float(x)) for x in baseline["ref_point"])
     command = [
         sys.executable, "-m", "launch.main",
-        f"--config=configs/build_library.py:env={_ENV.value},method={_METHOD.value},"
+        f"--config=build_library:env={_ENV.value},method={_METHOD.value},"
         f"weights={weights}",
         f"--workdir={_WORKDIR.value}", "--noprogress",
         f"--config.num_seeds={seeds}", f"--config.learner.discount={baseline['gamma']}",

@@ -2,7 +2,7 @@
 
   PYTHONPATH=. .venv/bin/python -m bench.sweep_throughput --repeats=3
 
-Members: 4 learning rates x 2 seeds of Q-learning on w3 (configs/dqn_w3.py,
+Members: 4 learning rates x 2 seeds of Q-learning on w3 (sfagents/configs/dqn_w3.py,
 one seed each), 2,000 episodes of 50 steps per member (10^5 transitions),
 evaluated every 500: one group of 8 slots, 4 chunks. Each run is
 `python -m launch.sweep` in fresh processes and directory; throughput is the
@@ -30,7 +30,7 @@ _REPEATS = flags.DEFINE_integer("repeats", 3, "Timed repeats (median reported)."
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODES, EVERY, LENGTH = 2000, 500, 50
 ARGS = (
-    "--config=configs/dqn_w3.py",
+    "--config=dqn_w3",
     "--sweep=learner.learning_rate=[1e-4,3e-4,1e-3,3e-3]",
     "--sweep=seed=[0,1]",
     "--config.num_seeds=1",
@@ -44,7 +44,7 @@ SLOTS = 8
 
 
 def _env(devices: int) -> dict:
-    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    env = dict(os.environ, JAX_NUM_CPU_DEVICES=str(devices))
     env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
     return env
 

@@ -35,7 +35,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def _worker_env(devices: int) -> dict:
     env = dict(os.environ)
-    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    env["JAX_NUM_CPU_DEVICES"] = str(devices)
     env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
     return env
 
@@ -73,8 +73,8 @@ def worker() -> dict:
     runtime.enable()  # as the launchers run
     import jax
 
-    from configs import dqn_w3, sf_library
     from sfagents import config, learner, parallel
+    from sfagents.configs import dqn_w3, sf_library
     from sfagents.trainer import Trainer
 
     if _WHAT.value == "matmul":  # fp32 matmul peak: one large square product
@@ -166,7 +166,7 @@ def part_a() -> None:
                     sys.executable,
                     "-m",
                     "launch.main",
-                    "--config=configs/dqn_w3.py",
+                    "--config=dqn_w3",
                     f"--workdir={workdir}",
                     "--progress=false",
                 ],

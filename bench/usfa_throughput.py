@@ -19,9 +19,7 @@ from __future__ import annotations
 
 import os
 
-os.environ["XLA_FLAGS"] = (
-    os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
-).strip()
+os.environ["JAX_NUM_CPU_DEVICES"] = "2"
 
 import statistics  # noqa: E402
 import time  # noqa: E402
@@ -29,8 +27,8 @@ import time  # noqa: E402
 import jax  # noqa: E402
 from absl import app, flags  # noqa: E402
 
-from configs import sf_library  # noqa: E402
 from sfagents import config, trainer  # noqa: E402
+from sfagents.configs import sf_library  # noqa: E402
 
 _PART = flags.DEFINE_enum("part", "library", ["library", "split"], "What to measure.")
 _REPEATS = flags.DEFINE_integer("repeats", 5, "Timed chunks (median reported).")

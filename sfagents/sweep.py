@@ -1,7 +1,7 @@
 """Sweeps: `--sweep` axes, their product as members, and members batched into groups.
 
 An axis is `field=[v1, v2, ...]` (Python or JSON literals) or
-`field=range(a[, b[, c]])`, on any field of `configs/base.py` (`seed`,
+`field=range(a[, b[, c]])`, on any field of `sfagents/configs/base.py` (`seed`,
 `learner.learning_rate`, `network.hidden`, ...). The sweep's members are the
 product of the axes, the first axis outermost; each is the base config with
 one value per axis, validated like a single run (`config.validate`).
@@ -141,7 +141,8 @@ def _assign(c: ml_collections.ConfigDict, field: str, value) -> None:
         node[leaf] = value
     except KeyError:
         raise SweepError(
-            f"--sweep field {field!r} is not a field of the config; fields: configs/base.py"
+            f"--sweep field {field!r} is not a field of the config; "
+            "fields: sfagents/configs/base.py"
         ) from None
     except (TypeError, ValueError) as error:
         raise SweepError(f"--sweep {field}={value!r} is invalid: {error}") from None

@@ -1,5 +1,6 @@
-"""Test set-up: two CPU devices, so that sharding is exercised in every test run, programs
-compiled for a short compilation (`launcher.UNOPTIMISED`), and the launchers' runtime.
+"""Test set-up: two CPU devices (JAX_NUM_CPU_DEVICES), so that sharding is exercised in
+every test run, programs compiled for a short compilation (`launcher.UNOPTIMISED`), and
+the launchers' runtime.
 
 XLA reads its flags when JAX initialises its backend, so they are set here, before any
 test module imports jax. Tests are mostly compilation, which LLVM at -O0 and XLA's plain
@@ -13,9 +14,8 @@ import os
 
 from launcher import UNOPTIMISED
 
-os.environ["XLA_FLAGS"] = " ".join(
-    [os.environ.get("XLA_FLAGS", ""), "--xla_force_host_platform_device_count=2", UNOPTIMISED]
-).strip()
+os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""), UNOPTIMISED]).strip()
+os.environ["JAX_NUM_CPU_DEVICES"] = "2"  # JAX's public setting (jax_num_cpu_devices)
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 # Identical programs compiled by different tests (and by the launcher's subprocesses,

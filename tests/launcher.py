@@ -1,5 +1,5 @@
-"""Runs the launchers (`python -m launch.main`, `launch.sweep`) as subprocesses from the
-repository root."""
+"""Runs the launchers (`python -m launch.main`, `launch.sweep`: the clone's forwards to
+sfagents/launch/) as subprocesses from the repository root."""
 
 import json
 import os
@@ -18,15 +18,11 @@ UNOPTIMISED = f"--xla_backend_optimization_level=0 {LOOP_EMITTERS}"
 
 
 def environment(cpu_devices: int | None = None) -> dict:
-    """This process's environment (conftest.py's XLA_FLAGS and compilation cache) with the
-    repository on the path; `cpu_devices` replaces the CPU device count that conftest.py
-    puts in XLA_FLAGS."""
+    """This process's environment (conftest.py's XLA_FLAGS, device count and compilation
+    cache) with the repository on the path; `cpu_devices` replaces the CPU device count."""
     env = dict(os.environ, PYTHONPATH=ROOT)
-    flags = env.get("XLA_FLAGS", "").split()
     if cpu_devices is not None:
-        flags = [f for f in flags if "device_count" not in f]
-        flags.append(f"--xla_force_host_platform_device_count={cpu_devices}")
-    env["XLA_FLAGS"] = " ".join(flags)
+        env["JAX_NUM_CPU_DEVICES"] = str(cpu_devices)
     return env
 
 

@@ -44,8 +44,8 @@ def test_each_builtin_declares_the_protocol(name):
 
 @pytest.mark.parametrize("name", ["four_room", "deep_sea_treasure", "minecart"])
 def test_each_port_has_configs_that_validate(name):
-    from configs import mo_env
     from sfagents import config
+    from sfagents.configs import mo_env
 
     for agent in ("sf", "dqn"):
         c = config.validate(mo_env.get_config(f"env={name},agent={agent},quick"))

@@ -15,7 +15,7 @@ from launcher import environment, launch, start
 
 from sfagents import distributed
 
-CONFIG = "configs/dqn_w3.py:quick"
+CONFIG = "configs/dqn_w3.py:quick"  # the path a clone had before configs shipped: a name
 # 2 learning rates of a 2-seed config, 8 evaluation points with a checkpoint at each. Programs
 # over several processes are compiled anew by each run (JAX's cache does not keep them).
 ARGS = (

@@ -150,9 +150,9 @@ def test_replay_updates_take_that_many_sampled_steps_per_fresh_batch():
 
 
 def test_replay_updates_without_replay_are_refused():
-    from configs import base
     from sfagents import config as config_lib
     from sfagents.checks import ConfigError
+    from sfagents.configs import base
 
     c = base.get_config()
     c.learner.replay_updates = 4

@@ -18,8 +18,8 @@ pytest.importorskip("mo_gymnasium")
 
 from test_train import run_chunks  # noqa: E402
 
-from configs import mo_env  # noqa: E402
 from sfagents import actor, checkpointing, config, envs, train  # noqa: E402
+from sfagents.configs import mo_env  # noqa: E402
 from sfagents.envs import wrappers  # noqa: E402
 from sfagents.trainer import Trainer  # noqa: E402
 

@@ -33,7 +33,8 @@ import pytest
 from launcher import environment, launch_forked
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-CONFIG = "configs/dqn_w3.py:quick"
+CONFIG = "dqn_w3:quick"  # a shipped config by name
+FILE = "dqn_w3.py:quick"  # and by path
 # 2 seeds x 8 evaluation points of 10 episodes (500 transitions, 250 updates each), a checkpoint
 # every 2 points and the default keep=3: checkpoints 4, 6 and 8 remain on disk.
 NUM_EVALS, EVERY_EPISODES, EPISODE_LENGTH, CKPT_EVERY = 8, 10, 50, 2
@@ -212,7 +213,7 @@ def expected_config() -> dict:
     """configs/dqn_w3.py:quick with COMMON applied, as JSON data."""
     sys.path.insert(0, str(ROOT))
     try:
-        from configs import dqn_w3
+        from sfagents.configs import dqn_w3
     finally:
         sys.path.remove(str(ROOT))
     config = dqn_w3.get_config("quick")
@@ -297,7 +298,7 @@ def test_finished_run_prints_results_without_training(env, reference, tmp_path):
     lock): that launch exits 2 with one line and touches nothing."""
     import fcntl
 
-    from launch.main import lock_path
+    from sfagents.launch.main import lock_path
 
     workdir = copy_run(reference, tmp_path)
     files = ("metrics.jsonl", "results.json", "config.json")
@@ -396,26 +397,36 @@ BAD_INPUT = [
     ),
     ("w_wrong_length", ["--config.env.w=(1.0,2.0,3.0)"], ["env.w", "3.0"]),
     ("eval_not_a_divisor", ["--config.train.eval_every_episodes=7"], ["eval_every_episodes", "7"]),
-    ("bad_config_argument", [f"--config={ROOT}/configs/dqn_w3.py:quik"], ["quik"]),
-    ("missing_config_file", [f"--config={ROOT}/configs/nothere.py"], ["configs/nothere.py"]),
+    ("bad_config_argument", [f"--config={ROOT}/sfagents/configs/dqn_w3.py:quik"], ["quik"]),
+    (
+        "missing_config_file",
+        [f"--config={ROOT}/sfagents/configs/nothere.py"],
+        ["configs/nothere.py"],
+    ),
     (
         "phi_features_bad_dims",
-        [f"--config={ROOT}/configs/phi_features.py:dims=25"],
+        [f"--config={ROOT}/sfagents/configs/phi_features.py:dims=25"],
         ["dims", "25", "2, 3, 4"],
     ),
     (
         "phi_features_repeated_dims",
-        [f"--config={ROOT}/configs/phi_features.py", "--config.phi_learning.dims=(2,2)"],
+        [f"--config={ROOT}/sfagents/configs/phi_features.py", "--config.phi_learning.dims=(2,2)"],
         ["phi_learning.dims", "(2, 2)"],
     ),
     (
         "phi_features_task_of_another_dimension",
-        [f"--config={ROOT}/configs/phi_features.py", "--config.phi_learning.heldout_w=(1.0,)"],
+        [
+            f"--config={ROOT}/sfagents/configs/phi_features.py",
+            "--config.phi_learning.heldout_w=(1.0,)",
+        ],
         ["phi_learning.heldout_w", "(1.0,)", "2 finite numbers"],
     ),
     (
         "phi_learning_missing_model",
-        [f"--config={ROOT}/configs/phi_learning.py", "--config.phi_learning.model=nowhere"],
+        [
+            f"--config={ROOT}/sfagents/configs/phi_learning.py",
+            "--config.phi_learning.model=nowhere",
+        ],
         ["phi_learning.model", "nowhere", "not found"],
     ),
     (
@@ -425,22 +436,25 @@ BAD_INPUT = [
     ),
     (
         "omega_hold_argument_zero",
-        [f"--config={ROOT}/configs/omega.py:quick,library=nowhere,hold=0"],
+        [f"--config={ROOT}/sfagents/configs/omega.py:quick,library=nowhere,hold=0"],
         ["hold"],
     ),
     (
         "omega_hold_steps_zero",
-        [f"--config={ROOT}/configs/omega.py:quick", "--config.omega.hold_steps=0"],
+        [f"--config={ROOT}/sfagents/configs/omega.py:quick", "--config.omega.hold_steps=0"],
         ["omega.hold_steps"],
     ),
     (
         "omega_missing_library",
-        [f"--config={ROOT}/configs/omega.py:quick,library=nowhere"],
+        [f"--config={ROOT}/sfagents/configs/omega.py:quick,library=nowhere"],
         ["not found", "nowhere"],
     ),
     (
         "gpi_eval_missing_library",
-        [f"--config={ROOT}/configs/gpi_eval.py:figure=5a", "--config.gpi_eval.libraries=('a=b',)"],
+        [
+            f"--config={ROOT}/sfagents/configs/gpi_eval.py:figure=5a",
+            "--config.gpi_eval.libraries=('a=b',)",
+        ],
         ["not found", "gpi_eval.libraries"],
     ),
     ("cpu_devices_zero", ["--cpu_devices=0"], ["cpu_devices", "0"]),
@@ -476,7 +490,7 @@ def bad_input_runs(env, tmp_path_factory) -> dict:
         cwd = folder / name
         cwd.mkdir()
         workdir = None if "--no-workdir" in args else cwd / "run"
-        config = None if "--no-config" in args else f"{ROOT / CONFIG}"
+        config = None if "--no-config" in args else f"{ROOT}/sfagents/configs/{FILE}"
         args = [a for a in args if a not in ("--no-workdir", "--no-config")]
         if any(a.startswith("--config=") for a in args):
             config = None

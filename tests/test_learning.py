@@ -18,8 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from configs import dqn_w3, omega, regress_w, sf_library
 from sfagents import config, library, metrics, train
+from sfagents.configs import dqn_w3, omega, regress_w, sf_library
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import Scavenger
 
@@ -135,7 +135,7 @@ def test_sfs_learned_for_a_w_reach_the_exact_values_along_the_greedy_path():
     """The SF agent learns psi of one policy for w on a 3 x 3 Four-Room maze; along its
     greedy path from the start, every action is optimal and psi . w and psi are within
     the tolerance of the exact Q* and psi* (`envs/exact.py`)."""
-    from configs import mo_env
+    from sfagents.configs import mo_env
     from sfagents.envs import exact
     from sfagents.trainer import Trainer
 

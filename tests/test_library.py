@@ -409,9 +409,9 @@ def test_agents_refuse_a_library_of_other_features_or_another_seed_count(tmp_pat
     """regress_w over a learned phi_tilde needs the SFs of that phi_tilde, one seed of them
     per seed of the model; omega, which has no feature model, needs SFs of the true phi.
     Each refusal is one line naming the field."""
-    from configs import omega as omega_config
-    from configs import regress_w as regress_config
     from sfagents import agents, config, feature_learning
+    from sfagents.configs import omega as omega_config
+    from sfagents.configs import regress_w as regress_config
 
     net = feature_learning.model(2, HIDDEN, Scavenger())
     keys = jax.random.split(jax.random.key(0), 2)

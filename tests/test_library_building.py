@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from bandit import CCS, POINTS
 
-from configs import base
 from sfagents import config as config_lib
 from sfagents import library, train
 from sfagents.checks import ConfigError
+from sfagents.configs import base
 from sfagents.envs import deep_sea_treasure
 from sfagents.library_building import builder, linear_support, methods
 
@@ -236,7 +236,7 @@ def test_sfols_over_signed_faces_covers_every_weight_of_those_faces():
 
 @pytest.mark.parametrize("env", ["four_room", "deep_sea_treasure", "minecart", "scavenger"])
 def test_every_build_library_config_validates(env):
-    from configs import build_library
+    from sfagents.configs import build_library
 
     settings, build = builder.validate(build_library.get_config(f"env={env},method=gpi_ls"))
     assert build.method == "gpi_ls" and settings.options.policies[0][0][0] == 1.0

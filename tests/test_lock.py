@@ -23,7 +23,7 @@ def _locked() -> dict[str, tuple[str, list[str]]]:
 
 def test_the_lock_pins_every_dependency_within_pyproject_s_ranges_with_hashes():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    wanted = project["dependencies"] + project["optional-dependencies"]["dev"]
+    wanted = project["dependencies"] + sum(project["optional-dependencies"].values(), [])
     locked = _locked()
     assert len(locked) > len(wanted)  # the dependencies' own dependencies too
     for line in wanted:

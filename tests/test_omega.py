@@ -16,9 +16,9 @@ from compiles import Compiles
 from launcher import launch
 from spec_reference import nonzero_inputs
 
-from configs import omega as omega_config
 from sfagents import actor, config, gpi, learner, networks, train
 from sfagents.agents import dqn, omega
+from sfagents.configs import omega as omega_config
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import Scavenger
 from sfagents.runtime import programs
@@ -430,7 +430,7 @@ TINY = [
 def sf_library(tmp_path_factory):
     run = tmp_path_factory.mktemp("omega_e2e") / "sf_12"
     out = launch(
-        "--config=configs/sf_library.py:policies=12,quick",
+        "--config=sf_library:policies=12,quick",
         f"--workdir={run}",
         "--config.train.num_episodes=4",
         "--config.train.eval_every_episodes=2",
@@ -460,7 +460,7 @@ def test_omega_run_end_to_end(sf_library, tmp_path):
     pickup it rewards (the default, one step a choice, runs in the tiny reproduction)."""
     run = tmp_path / "omega"
     out = launch(
-        f"--config=configs/omega.py:quick,library={sf_library},hold=until_pickup",
+        f"--config=omega:quick,library={sf_library},hold=until_pickup",
         f"--workdir={run}",
         "--config.train.num_episodes=4",
         "--config.train.eval_every_episodes=2",
@@ -536,10 +536,10 @@ def test_fixed_w_baselines_compile_with_the_run_and_not_after(sf_library, tmp_pa
         train.run_outputs(
             Trainer(s), [train.Output(s, str(tmp_path))], str(tmp_path / "checkpoints")
         )
-    assert len(handed) == 1
-    with Compiles() as before:
-        programs.compile_side_by_side(handed)
-    assert "jit(gpi_returns)" in before.names
+    assert len(handed) == 1 and handed[0][0].__name__ == "gpi_returns"
+    # (It may compile nothing here: an earlier test in this process can have compiled the
+    # same program, which JAX then finds in its caches.)
+    programs.compile_side_by_side(handed)
     with Compiles() as after:
         omega.export(s, None, str(tmp_path))
     assert after.count == 0, after.names

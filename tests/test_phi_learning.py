@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from compiles import Compiles
 
-from configs import phi_learning as phi_config
 from sfagents import config, feature_learning, library, parallel, phi_learning
+from sfagents.configs import phi_learning as phi_config
 from sfagents.envs.scavenger import Scavenger
 
 

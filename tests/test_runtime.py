@@ -16,10 +16,12 @@ from compiles import Compiles
 from sfagents.runtime import cache, programs, threefry
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# Every module; of the launchers (programs, whose absl flags are theirs alone) one.
 EVERY_MODULE = (
     "import importlib, pkgutil, sfagents, sfagents.agents, sfagents.envs, sfagents.train\n"
     "for m in pkgutil.walk_packages(sfagents.__path__, 'sfagents.'):\n"
-    "    importlib.import_module(m.name)\n"
+    "    if not m.name.startswith('sfagents.launch.') or m.name == 'sfagents.launch.main':\n"
+    "        importlib.import_module(m.name)\n"
 )
 # What sfagents' modules import besides JAX: some of them register lowering rules too.
 LIBRARIES = "import flax.linen, matplotlib.pyplot, ml_collections, optax, orbax.checkpoint, tqdm\n"
@@ -228,3 +230,32 @@ def test_side_by_side_compiles_a_repeated_program_once():
     with Compiles() as later:
         f(a), f(b)
     assert ahead.count == 2 and later.count == 0
+
+
+def test_only_jax_private_imports_jax_private_modules():
+    """`jax._src` appears in one module of sfagents: runtime/jax_private.py."""
+    package = os.path.join(ROOT, "sfagents")
+    found = []
+    for folder, _, files in os.walk(package):
+        for name in files:
+            path = os.path.join(folder, name)
+            if name.endswith(".py") and "jax._src" in open(path).read():
+                found.append(os.path.relpath(path, package))
+    assert found == [os.path.join("runtime", "jax_private.py")]
+
+
+def test_without_jaxs_private_lowering_table_threefry_stays_jaxs_own(monkeypatch):
+    """A JAX whose private modules moved (simulated by hiding them from the import system):
+    `unroll_threefry` says so and registers nothing, and random numbers still draw."""
+    from jax._src.interpreters import mlir
+    from jax._src.random import threefry2x32 as t
+
+    from sfagents.runtime import jax_private
+
+    assert jax_private.threefry_lowering()[1] is t.threefry2x32_p
+    before = dict(mlir._platform_specific_lowerings["cpu"])
+    monkeypatch.setitem(sys.modules, "jax._src.random", None)
+    assert jax_private.threefry_lowering() is None
+    assert threefry.unroll_threefry() is False
+    assert dict(mlir._platform_specific_lowerings["cpu"]) == before
+    assert jax.random.uniform(jax.random.key(0)).shape == ()

@@ -21,14 +21,14 @@ TINY = [
 def sf_library(tmp_path_factory):
     """A tiny sf_12 run through the launcher: its directory."""
     run = tmp_path_factory.mktemp("sf") / "sf_12"
-    out = launch("--config=configs/sf_library.py:policies=12,quick", f"--workdir={run}", *TINY)
+    out = launch("--config=sf_library:policies=12,quick", f"--workdir={run}", *TINY)
     assert out.returncode == 0, out.stderr[-2000:]
     return run
 
 
 def gpi_eval(sf_library, workdir, *overrides):
     return launch(
-        "--config=configs/gpi_eval.py:figure=5a,quick",
+        "--config=gpi_eval:figure=5a,quick",
         f"--config.gpi_eval.libraries=('Pi12={sf_library / 'library'}',)",
         "--config.gpi_eval.num_episodes=4",
         f"--workdir={workdir}",
@@ -90,7 +90,7 @@ def test_gpi_eval_is_a_job_like_train_finished_refused_if_changed_restarted(
 
 
 def test_gpi_eval_set_specs_name_each_sets_libraries_in_order():
-    from configs import gpi_eval
+    from sfagents.configs import gpi_eval
 
     libraries = lambda figure, sets: dict(  # noqa: E731
         pair.split("=", 1)

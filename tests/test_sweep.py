@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from launcher import environment, launch
 
-from configs import dqn_w3
 from sfagents import config, sweep
+from sfagents.configs import dqn_w3
 from sfagents.trainer import slots_of
 
-CONFIG = "configs/dqn_w3.py:quick"
+CONFIG = "dqn_w3:quick"
 TINY = (
     "--config.train.num_episodes=40",
     "--config.train.eval_every_episodes=20",

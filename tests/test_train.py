@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from compiles import Compiles
 
-from configs import dqn_w3
 from sfagents import actor, checkpointing, config, parallel, runtime, train
 from sfagents.agents import dqn
+from sfagents.configs import dqn_w3
 from sfagents.envs import wrappers
 from sfagents.envs.scavenger import Scavenger
 from sfagents.runtime import programs

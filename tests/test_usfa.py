@@ -10,9 +10,9 @@ import optax
 import pytest
 from tabular import optimal_policy, psi, random_mdp
 
-from configs import base
 from sfagents import cgpi, config, gpi, learner, library, metrics, networks, parallel, train
 from sfagents.agents import omega, regress_w, usfa
+from sfagents.configs import base
 from sfagents.types import Inputs, Transition
 
 Z = ((1.0, -0.5), (0.2, 1.0))  # two policy vectors, learned from the same transitions
@@ -132,8 +132,8 @@ def test_a_trained_usfa_is_a_library_member_gpi_and_constrained_gpi_read(tmp_pat
     want = gpi.gpi_action(library.psi(lib, obs[None], w_hat)[1], w_hat)
     np.testing.assert_array_equal(action, want)
     # constrained GPI needs the discount the SFs were trained with (recorded on export)
-    from launch import main as launch_main
     from sfagents import gpi_eval
+    from sfagents.launch import main as launch_main
 
     assert gpi_eval.discounts(lib) == {0.9}
     g = base.get_config()

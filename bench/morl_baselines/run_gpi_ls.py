@@ -32,7 +32,7 @@ os.environ.setdefault("WANDB_SILENT", "true")
 import numpy as np  # noqa: E402
 
 # Per-environment settings. gamma and ref_point are the ones sfagents' configs use
-# (configs/build_library.py); Minecart's hyperparameters are those of morl-baselines'
+# (sfagents/configs/build_library.py); Minecart's hyperparameters are those of morl-baselines'
 # examples/gpi_pd_minecart.py (with gpi_pd=False, i.e. per=False and dyna=False). For
 # the other two there is no GPI-LS example, so the class defaults hold.
 ENVS = {

@@ -4,7 +4,7 @@ with learned SFs, on the MO-Gymnasium ports.
 Opt-in (`--figures=library`); docs/library_building.md has the setting.
 
 Per environment and method, one `build_library` job, `build_<env>_<method>`
-(configs/build_library.py): every iteration trains one new policy per seed for the w its
+(sfagents/configs/build_library.py): every iteration trains one new policy per seed for the w its
 method asks and scores GPI over the library so far. The figures are EUM against
 environment steps and against seconds; the table is the last iteration's numbers.
 """
@@ -88,7 +88,7 @@ def section(f: dict) -> list[str]:
     return [
         "## Building the policy library: SFOLS and GPI-LS",
         "",
-        "Per environment and method (configs/build_library.py): each iteration trains one "
+        "Per environment and method (sfagents/configs/build_library.py): each iteration trains one "
         "new SF policy per seed for the w the method asks, then scores GPI over the "
         "library: EUM over the evaluation weights and hypervolume of its front (discounted "
         "value vectors), the maximum utility loss against the exact optima and the test "

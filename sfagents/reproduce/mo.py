@@ -2,7 +2,7 @@
 
 Opt-in (`--figures=mo`, or all,mo); docs/environments.md has the setting.
 
-Per environment (four_room, deep_sea_treasure, minecart), from configs/mo_env.py:
+Per environment (four_room, deep_sea_treasure, minecart), from sfagents/configs/mo_env.py:
   <env>_sf   the SFs of the one-hot tasks, trained together and saved as a library; its
              curve and final score are GPE + GPI on the environment's training task w.
   <env>_dqn  Q-learning on the same w, the same budget.
@@ -24,14 +24,14 @@ from sfagents.reproduce.plan import Budget, Job, final_eval, library
 
 OPT_IN = True  # not in the default plan: `--figures=mo` (or all,mo)
 ENVS = ("four_room", "deep_sea_treasure", "minecart")
-FINAL = 100  # configs/mo_env.py's final evaluation, a ceiling at every scale
+FINAL = 100  # sfagents/configs/mo_env.py's final evaluation, a ceiling at every scale
 # The GPI jobs solve each test task exactly (a few hundred backups over every state):
 # compute-bound, so they are optimised at every scale, `tiny`'s unoptimised build included.
 OPTIMISED = "--xla_backend_optimization_level=3"
 
 
 def training_job(b: Budget, env: str, agent: str) -> Job:
-    """`<env>_<agent>`: configs/mo_env.py's training run at budget `b` (usfa.py's report
+    """`<env>_<agent>`: sfagents/configs/mo_env.py's training run at budget `b` (usfa.py's report
     shares four_room_sf)."""
     budget = [
         f"num_seeds={b.seeds}",
@@ -124,7 +124,7 @@ def section(f: dict) -> list[str]:
     return [
         "## Beyond Scavenger: the MO-Gymnasium ports",
         "",
-        "Per environment (configs/mo_env.py): the SFs of the one-hot tasks trained together "
+        "Per environment (the mo_env config): the SFs of the one-hot tasks trained together "
         "(`<env>_sf`; its score is GPE + GPI on the environment's training task w), "
         "Q-learning on the same w with the same budget (`<env>_dqn`), both final scores "
         "undiscounted; then the SF library's zero-shot GPI on the test tasks (`<env>_gpi`), "

@@ -1,6 +1,6 @@
 """The plan: what each scale spends, and which runs the chosen figures need.
 
-A `Job` is one ordinary launcher run, `python -m launch.main --config=... --workdir=...`
+A `Job` is one ordinary launcher run, `python -m sfagents.launch.main --config=... --workdir=...`
 in DIR/runs/<name>, with its checkpoints and resume. Each figure module lists the jobs
 it needs (`jobs(budget, runs)`); `plan` gathers those of the chosen figures, one job per
 name, and orders them so that every job comes after the jobs it needs.
@@ -20,7 +20,11 @@ from __future__ import annotations
 import dataclasses
 import os
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from sfagents import configs
+
+# The directory that holds the sfagents package (a clone's root, or site-packages): the
+# jobs' PYTHONPATH, so that they run this sfagents.
+SOURCE_DIR = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 class ReproduceError(Exception):
@@ -44,11 +48,11 @@ class Budget:
     gpi_episodes: int  # Fig. 6: per task and seed
     final_eval_episodes: int  # per seed, at the end of every training run
     eval_points: int | None = None  # evaluation points of a curve (None: the config's)
-    # each training run of the MO-Gymnasium environments (mo.py; None: configs/mo_env.py's
+    # each training run of the MO-Gymnasium environments (mo.py; None: sfagents/configs/mo_env.py's
     # 4,000 episodes on Four-Room and Deep Sea Treasure, 1,000 on Minecart)
     mo_episodes: int | None = None
     # library_building.py: each new policy's episodes and the most policies of a library
-    # (None: configs/build_library.py's, per environment)
+    # (None: sfagents/configs/build_library.py's, per environment)
     library_episodes: int | None = None
     library_policies: int | None = None
     # Runs side by side, each on 1 CPU device, suit small runs, which are compile-bound
@@ -143,7 +147,8 @@ class Job:
 
     def argv(self, runs: str) -> list[str]:
         """The launcher's arguments (the config file by absolute path)."""
-        config = os.path.join(REPO, "configs", self.config)
+        file, sep, arg = self.config.partition(":")
+        config = configs.path(file.removesuffix(".py")) + sep + arg
         return [f"--config={config}", f"--workdir={os.path.join(runs, self.name)}"] + [
             f"--config.{o}" for o in self.overrides
         ]

@@ -1,9 +1,9 @@
 """The scheduler: runs a plan's jobs as launcher processes, several at a time.
 
-Each job is a plain subprocess, `python -m launch.main ...` started in the repository
-root, its output appended to its log. A job whose run directory has `results.json` is
-finished and reused; any other resumes from its checkpoints, so rerunning after a stop
-(Ctrl-C, a crash) picks up where it left off.
+Each job is a plain subprocess, `python -m sfagents.launch.main ...` of this sfagents
+(`plan.SOURCE_DIR` on its path), its output appended to its log. A job whose run
+directory has `results.json` is finished and reused; any other resumes from its
+checkpoints, so rerunning after a stop (Ctrl-C, a crash) picks up where it left off.
 
 Runs side by side each get their own share of the cores and keep their operations on one
 thread (`sfagents.runtime.placement`).
@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 
-from sfagents.reproduce.plan import REPO, Job, ReproduceError
+from sfagents.reproduce.plan import SOURCE_DIR, Job, ReproduceError
 from sfagents.runtime import placement
 
 
@@ -25,9 +25,9 @@ def finished(runs: str, job: Job) -> bool:
 
 
 def start(
-    argv: list[str], env: dict, log: str, cpus=(), module: str = "launch.main"
+    argv: list[str], env: dict, log: str, cpus=(), module: str = "sfagents.launch.main"
 ) -> subprocess.Popen:
-    """Starts `python -m module *argv` in the repository root with environment `env`, on
+    """Starts `python -m module *argv` with environment `env`, on
     the CPU cores `cpus` (every core when empty). Its command line, then its stdout and
     stderr, are appended to `log`; its stdin is empty."""
     command = [sys.executable, "-m", module, *argv]
@@ -36,7 +36,6 @@ def start(
         f.flush()
         return subprocess.Popen(
             command,
-            cwd=REPO,
             env=env,
             stdin=subprocess.DEVNULL,
             stdout=f,
@@ -55,7 +54,7 @@ def run_jobs(
 ) -> dict[str, dict]:
     """Runs the unfinished jobs, up to `parallel` at once, each after the jobs it needs.
 
-    Each is `python -m launch.main ... --cpu_devices=devices` (`start`: the caller's
+    Each is `python -m sfagents.launch.main ... --cpu_devices=devices` (`start`: the caller's
     XLA_FLAGS, the job's own and the side-by-side ones, on the cores of
     `placement.run_cores`), its output in `logs/<name>.log`. A job that
     fails stops new starts; the running ones finish, then `ReproduceError` names the
@@ -69,7 +68,8 @@ def run_jobs(
     pending = [j for j in jobs if j.name not in done]
     running: dict[str, tuple[subprocess.Popen, float, tuple]] = {}
     failed: list[str] = []
-    env = dict(os.environ, PYTHONPATH=REPO)
+    path = os.environ.get("PYTHONPATH")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([SOURCE_DIR, *([path] if path else [])]))
     try:
         while pending or running:
             ready = [j for j in pending if all(n in done for n in j.needs)]

@@ -5,7 +5,7 @@ Opt-in (`--figures=usfa`); docs/usfa.md has the setting.
 Scavenger, Fig. 6's protocol:
   sf_12, sf_34, sf_5   Fig. 6A's SF sets (shared with fig6a.py).
   usfa_12_<z>          a USFA of Pi12's tasks w1, w2 with Pi12's budget, per z distribution
-                       (configs/sf_library.py `Z_DISTRIBUTIONS`: tasks, gaussian, wide).
+                       (sfagents/configs/sf_library.py `Z_DISTRIBUTIONS`: tasks, gaussian, wide).
   gpi_usfa             every set and USFA by GPI and by constrained GPI on the 19 tasks
                        (gpi_eval.constrained), with the polar plot figusfa.png.
 Four-Room, SFOLS's protocol (gamma 0.95, the 33 test tasks against their exact optima):

@@ -15,9 +15,9 @@ and launch/sweep.py through it; bench scripts that time work in their own proces
   the runtime the first does nothing (each program compiles when it is first called) and
   the second is `jax.jit`.
 
-`jax_private` holds the only imports of JAX's private modules outside `threefry`: the
-coordination client and its fatal-error hook that sfagents/distributed.py's fault
-handling needs, each degrading when the private name is gone.
+`jax_private` holds the only imports of JAX's private modules: the coordination client
+and its fatal-error hook that sfagents/distributed.py's fault handling needs, and the
+threefry lowering, each degrading when the private name is gone.
 
 `placement` is for launchers that start several runs side by side (the reproduction's
 scheduler): each run's share of the cores and its XLA threading.

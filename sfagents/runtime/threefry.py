@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from sfagents.runtime import jax_private
+
 # XLA's CPU flag that emits fusions as plain loops, not through its MLIR fusion emitters.
 LOOP_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
 
@@ -24,16 +26,11 @@ def unroll_threefry() -> bool:
     compiled programs run as fast (BENCHMARKS.md has the times). The hash is integer
     arithmetic, so the bits are the same (tests/test_runtime.py: the Random123 known
     answers, and keys and draws against the rolled loop). It uses JAX's private lowering
-    table; returns False and changes nothing when a JAX release has moved it.
+    table (`jax_private`); returns False and changes nothing when a JAX release has moved it.
     """
-    try:
-        from jax._src.interpreters import mlir
-        from jax._src.random import threefry2x32
-    except ImportError:
+    found = jax_private.threefry_lowering()
+    if found is None:
         return False
-    rule = getattr(threefry2x32, "_threefry2x32_lowering_rule", None)
-    primitive = getattr(threefry2x32, "threefry2x32_p", None)
-    if rule is None or primitive is None:
-        return False
-    mlir.register_lowering(primitive, rule, platform="cpu")
+    register, primitive, rule = found
+    register(primitive, rule, platform="cpu")
     return True

@@ -1,8 +1,8 @@
 """Learned features (paper Fig. 5B): phi_tilde of dimension c by multitask regression, the SFs
 of the policies eye(c) over phi_tilde, then w regressed on phi_tilde from the true reward.
 
-  python -m launch.main --config=configs/phi_learning.py:dim=2 --workdir=runs/phi_2
-  python -m launch.main --config=configs/phi_learning.py:dim=3,quick --workdir=runs/phi_3q
+  python -m launch.main --config=phi_learning:dim=2 --workdir=runs/phi_2
+  python -m launch.main --config=phi_learning:dim=3,quick --workdir=runs/phi_3q
 
 Three stages, each resumable, in the run directory: `phi_model/` (the feature
 model and its held-out error on w3), `sf/` (an SF run over phi_tilde; its
@@ -10,16 +10,14 @@ model and its held-out error on w3), `sf/` (an SF run over phi_tilde; its
 environment, 100 evaluation episodes after each, online estimator).
 """
 
-from configs import base
+from sfagents.configs import base
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/phi_learning.py", allowed=("dim",))
+    c, pairs = base.make(arg, "phi_learning", allowed=("dim",))
     dim = pairs.get("dim", "2")
     if dim not in ("2", "3", "4"):
-        raise ValueError(
-            f"configs/phi_learning.py argument dim={dim!r} is invalid: allowed 2, 3, 4"
-        )
+        raise ValueError(f"phi_learning argument dim={dim!r} is invalid: allowed 2, 3, 4")
     c.job = "phi_learning"
     c.phi_learning.heldout_tasks = base.CIRCLE_TASKS
     c.phi_learning.dim = int(dim)

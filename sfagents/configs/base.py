@@ -74,7 +74,7 @@ def get_config() -> ml_collections.ConfigDict:
     c.phi_learning = ml_collections.ConfigDict()
     c.phi_learning.dim = 2  # job "phi_learning": c, the learned feature dimension
     # "" trains the job's own phi_tilde; else a model trained as this config says (dim c,
-    # widths, seeds, iterations: checked), e.g. by configs/phi_features.py
+    # widths, seeds, iterations: checked), e.g. by sfagents/configs/phi_features.py
     c.phi_learning.model = ""
     c.phi_learning.dims = (2, 3, 4)  # job "phi_features": the dimensions trained together
     c.phi_learning.iterations = 2000  # feature-regression iterations (protocol section 2)

@@ -2,11 +2,11 @@
 one-hot tasks saved as a library, then its zero-shot GPI on test tasks beside their exact
 optima where the environment is tabular (the setting of Alegre et al. 2022: gamma 0.95).
 
-  python -m launch.main --config=configs/mo_env.py:env=four_room,agent=sf \
+  python -m launch.main --config=mo_env:env=four_room,agent=sf \
       --workdir=runs/four_room_sf
-  python -m launch.main --config=configs/mo_env.py:env=four_room,agent=gpi \
+  python -m launch.main --config=mo_env:env=four_room,agent=gpi \
       --workdir=runs/four_room_gpi
-  python -m launch.main --config=configs/mo_env.py:env=four_room,agent=dqn \
+  python -m launch.main --config=mo_env:env=four_room,agent=dqn \
       --workdir=runs/four_room_dqn
 
 env: four_room, deep_sea_treasure or minecart. Training scores GPI (agent sf; agent usfa,
@@ -19,7 +19,7 @@ episode per task and seed where the environment and GPI are deterministic.
 import ml_collections
 import numpy as np
 
-from configs import base
+from sfagents.configs import base
 
 
 def one_hot(d: int) -> tuple:
@@ -63,17 +63,13 @@ PHI_BOUNDS = {"four_room": (0.0, 1.0), "deep_sea_treasure": (-1.0, 124.0), "mine
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/mo_env.py", allowed=("env", "agent", "library", "usfa"))
+    c, pairs = base.make(arg, "mo_env", allowed=("env", "agent", "library", "usfa"))
     env = pairs.get("env", "four_room")
     agent = pairs.get("agent", "sf")
     if env not in SETTINGS:
-        raise ValueError(
-            f"configs/mo_env.py argument env={env!r} is invalid: allowed {list(SETTINGS)}"
-        )
+        raise ValueError(f"mo_env argument env={env!r} is invalid: allowed {list(SETTINGS)}")
     if agent not in AGENTS:
-        raise ValueError(
-            f"configs/mo_env.py argument agent={agent!r} is invalid: allowed {list(AGENTS)}"
-        )
+        raise ValueError(f"mo_env argument agent={agent!r} is invalid: allowed {list(AGENTS)}")
     s = SETTINGS[env]
     c.learner.discount = 0.95  # the SFs' gamma (constrained GPI's bounds use it too)
     c.gpi_eval.phi_bounds = PHI_BOUNDS[env]

@@ -1,11 +1,11 @@
 """Zero-shot GPE + GPI of SF libraries on w3 and the 19 tasks (Fig. 5A's line, Fig. 6A/6B).
 
-Trains nothing: it loads the libraries that `configs/sf_library.py` runs saved
+Trains nothing: it loads the libraries that `sfagents/configs/sf_library.py` runs saved
 (`<root>/sf_<set>/library`), evaluates each with 1000 episodes per task, and
 writes results.json and the polar plot fig<figure>.png.
 
-  python -m launch.main --config=configs/gpi_eval.py:figure=6a,root=runs --workdir=runs/fig6a
-  python -m launch.main --config=configs/gpi_eval.py:figure=6b,root=runs --workdir=runs/fig6b
+  python -m launch.main --config=gpi_eval:figure=6a,root=runs --workdir=runs/fig6a
+  python -m launch.main --config=gpi_eval:figure=6b,root=runs --workdir=runs/fig6b
 
 figure=6a: Pi12, Pi34, Pi5 (disjoint sets); figure=6b: Pi4, Pi42, Pi425, Pi4251,
 Pi42513 (growing sets); figure=5a: Pi12 only. `:quick` evaluates 100 episodes.
@@ -20,11 +20,11 @@ one that holds it (`<root>/sf_34/library[1]` is pi_4; `library.select`), so
 Fig. 6A's sets are the sets trained together and Fig. 6B's are sums of their
 policies. `launch.reproduce` uses it: three runs serve all eight sets.
 
-  python -m launch.main --config=configs/gpi_eval.py:figure=6b,root=runs,sets=grown \\
+  python -m launch.main --config=gpi_eval:figure=6b,root=runs,sets=grown \\
       --workdir=runs/fig6b_grown
 """
 
-from configs import base
+from sfagents.configs import base
 
 FIGURES = {
     "5a": ("12",),
@@ -64,18 +64,14 @@ def set_spec(root: str, policies: str, sets: str) -> str:
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/gpi_eval.py", allowed=("figure", "root", "sets"))
+    c, pairs = base.make(arg, "gpi_eval", allowed=("figure", "root", "sets"))
     figure = pairs.get("figure", "6a")
     if figure not in FIGURES:
-        raise ValueError(
-            f"configs/gpi_eval.py argument figure={figure!r} is invalid: allowed {list(FIGURES)}"
-        )
+        raise ValueError(f"gpi_eval argument figure={figure!r} is invalid: allowed {list(FIGURES)}")
     root = pairs.get("root", "runs")
     sets = pairs.get("sets", "trained")
     if sets not in SETS:
-        raise ValueError(
-            f"configs/gpi_eval.py argument sets={sets!r} is invalid: allowed {list(SETS)}"
-        )
+        raise ValueError(f"gpi_eval argument sets={sets!r} is invalid: allowed {list(SETS)}")
     c.job = "gpi_eval"
     c.gpi_eval.figure = figure
     c.gpi_eval.libraries = tuple(f"Pi{s}=" + set_spec(root, s, sets) for s in FIGURES[figure])

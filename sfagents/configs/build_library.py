@@ -1,6 +1,6 @@
 """A policy library built by linear support with learned SFs (issue 23; docs/library_building.md).
 
-  python -m launch.main --config=configs/build_library.py:env=deep_sea_treasure,method=sfols \
+  python -m launch.main --config=build_library:env=deep_sea_treasure,method=sfols \
       --workdir=runs/build_dst_sfols
 
 env: four_room, deep_sea_treasure, minecart or scavenger; method: sfols, gpi_ls, random or
@@ -27,7 +27,7 @@ import json
 import ml_collections
 import numpy as np
 
-from configs import base, mo_env
+from sfagents.configs import base, mo_env
 
 SETTINGS = {
     "four_room": dict(
@@ -81,12 +81,11 @@ def _scavenger(c, pairs):
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/build_library.py", allowed=("env", "method", "weights"))
+    c, pairs = base.make(arg, "build_library", allowed=("env", "method", "weights"))
     env = pairs.get("env", "deep_sea_treasure")
     if env not in (*SETTINGS, "scavenger"):
         raise ValueError(
-            f"configs/build_library.py argument env={env!r} is invalid: allowed "
-            f"{[*SETTINGS, 'scavenger']}"
+            f"build_library argument env={env!r} is invalid: allowed {[*SETTINGS, 'scavenger']}"
         )
     if env == "scavenger":
         c = _scavenger(c, pairs)

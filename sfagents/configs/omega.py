@@ -1,9 +1,9 @@
 """Preferences as actions (paper Fig. 7): omega over the 8 preference vectors, executing GPI
 with the SF library of Pi12 on the "more abundant" task; 20,000 episodes of 50 steps.
 
-  python -m launch.main --config=configs/sf_library.py:policies=12 --workdir=runs/sf_12
-  python -m launch.main --config=configs/omega.py --workdir=runs/omega
-  python -m launch.main --config=configs/omega.py:hold=until_pickup --workdir=runs/omega_pickup
+  python -m launch.main --config=sf_library:policies=12 --workdir=runs/sf_12
+  python -m launch.main --config=omega --workdir=runs/omega
+  python -m launch.main --config=omega:hold=until_pickup --workdir=runs/omega_pickup
 
 `library=PATH` picks another library (default runs/sf_12/library); `hold=K`
 holds each chosen w for K steps, `hold=until_pickup` until it collects an
@@ -13,11 +13,11 @@ also evaluates GPI with the fixed w in {[1, 1], [1, 0], [1, -1]} on the same tas
 (`fixed_w.json`).
 """
 
-from configs import base
+from sfagents.configs import base
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/omega.py", allowed=("library", "hold"))
+    c, pairs = base.make(arg, "omega", allowed=("library", "hold"))
     c.agent = "omega"
     c.env.kwargs.task = "more_abundant"
     c.omega.library = pairs.get("library", "runs/sf_12/library")
@@ -29,7 +29,6 @@ def get_config(arg: str | None = None):
         c.omega.hold_steps = int(hold)
     else:
         raise ValueError(
-            f"configs/omega.py argument hold={hold!r} is invalid: allowed a positive int or "
-            "'until_pickup'"
+            f"omega argument hold={hold!r} is invalid: allowed a positive int or 'until_pickup'"
         )
     return c

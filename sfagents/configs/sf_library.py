@@ -5,8 +5,8 @@ The argument names the set by the indices of its task vectors (protocol section
 order named; e.g. `policies=12` is Pi12 = {pi_[1,0], pi_[0,1]} and
 `policies=42513` the largest growing set of Fig. 6B.
 
-  python -m launch.main --config=configs/sf_library.py:policies=12 --workdir=runs/sf_12
-  python -m launch.main --config=configs/sf_library.py:policies=12,quick --workdir=runs/sf_12q
+  python -m launch.main --config=sf_library:policies=12 --workdir=runs/sf_12
+  python -m launch.main --config=sf_library:policies=12,quick --workdir=runs/sf_12q
 
 Budget (protocol section 2): 40-step episodes, 10,000 per policy and at least
 20,000 per set. The run's `library/` directory is the saved SF library;
@@ -17,11 +17,11 @@ budget (docs/usfa.md); z picks its policy vectors per episode (`Z_DISTRIBUTIONS`
 tasks (the training tasks alone), gaussian (Borsa et al.'s N(w_i, 0.1^2 I), 5 a
 episode, the first w_i itself) or wide (the same with sigma 0.5).
 
-  python -m launch.main --config=configs/sf_library.py:policies=12,agent=usfa,z=wide \
+  python -m launch.main --config=sf_library:policies=12,agent=usfa,z=wide \
       --workdir=runs/usfa_12_wide
 """
 
-from configs import base
+from sfagents.configs import base
 
 TASKS = {
     "1": (1.0, 0.0),
@@ -36,17 +36,17 @@ Z_DISTRIBUTIONS = {"tasks": (1, 0.0), "gaussian": (5, 0.1), "wide": (5, 0.5)}
 
 
 def get_config(arg: str | None = None):
-    c, pairs = base.make(arg, "configs/sf_library.py", allowed=("policies", "agent", "z"))
+    c, pairs = base.make(arg, "sf_library", allowed=("policies", "agent", "z"))
     name = pairs.get("policies", "12")
     if not name or any(ch not in TASKS for ch in name) or len(set(name)) != len(name):
         raise ValueError(
-            f"configs/sf_library.py argument policies={name!r} is invalid: allowed digits 1-5 "
+            f"sf_library argument policies={name!r} is invalid: allowed digits 1-5 "
             f"without repeats, e.g. one of {list(SETS)}"
         )
     agent, z = pairs.get("agent", "sf"), pairs.get("z", "gaussian")
     if agent not in ("sf", "usfa") or z not in Z_DISTRIBUTIONS:
         raise ValueError(
-            f"configs/sf_library.py arguments agent={agent!r}, z={z!r} are invalid: allowed "
+            f"sf_library arguments agent={agent!r}, z={z!r} are invalid: allowed "
             f"agent sf or usfa, z one of {list(Z_DISTRIBUTIONS)}"
         )
     c.agent = agent
