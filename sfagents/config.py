@@ -9,6 +9,7 @@ before anything is written.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 from typing import Any
 
@@ -48,6 +49,7 @@ class Settings:
     eval_episodes: int
     final_eval_episodes: int
     final_eval_unoptimised: bool
+    tensorboard: bool
     seed_groups: int
     checkpoint_every_evals: int
     checkpoint_keep: int
@@ -200,7 +202,19 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
         eval_episodes=get_int(c, "train.eval_episodes", 1),
         final_eval_episodes=get_int(c, "train.final_eval_episodes", 0),
         final_eval_unoptimised=bool(c.train.final_eval_unoptimised),
+        tensorboard=_tensorboard(c),
         seed_groups=get_int(c, "train.seed_groups", 1),
         checkpoint_every_evals=get_int(c, "checkpoint.every_evals", 1),
         checkpoint_keep=get_int(c, "checkpoint.keep", 1),
     )
+
+
+def _tensorboard(c) -> bool:
+    """`train.tensorboard`, refused in one line where tensorboardX is not installed."""
+    on = bool(c.train.tensorboard)
+    if on and importlib.util.find_spec("tensorboardX") is None:
+        raise ConfigError(
+            "config.train.tensorboard=True needs tensorboardX: "
+            "pip install 'sfagents[tensorboard]' (or tensorboardX)"
+        )
+    return on

@@ -1,10 +1,12 @@
-"""Host-side results: statistics over seeds, JSONL metric rows, atomic JSON files."""
+"""Host-side results: statistics over seeds, JSONL metric rows, atomic JSON files, and
+the optional TensorBoard copy of the rows."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import shutil
 from collections.abc import Sequence
 
 import numpy as np
@@ -50,3 +52,61 @@ def write_rows(path: str, rows: Sequence[dict]) -> None:
 def append_row(path: str, row: dict) -> None:
     with open(path, "a") as f:
         f.write(json.dumps(row, sort_keys=True) + "\n")
+
+
+TENSORBOARD_DIR = "tensorboard"
+
+
+class TensorBoard:
+    """TensorBoard event files of a run's metric rows, in `workdir`/tensorboard
+    (`train.tensorboard`; tensorboardX, the `sfagents[tensorboard]` extra).
+
+    Each row is written at step `transitions` (per seed): a per-seed value [S, ...] as
+    `<name>/seed_<s>` and its mean over the seeds as `<name>/mean` (trailing axes add
+    `/<i>`), a shared scalar (`episodes`, `elapsed_s`) as `<name>`. `rewrite` replaces the
+    files with the given rows, so that after a resume they hold what metrics.jsonl holds.
+    """
+
+    def __init__(self, workdir: str):
+        from tensorboardX import SummaryWriter  # config.validate checked it is there
+
+        self.logdir = os.path.join(workdir, TENSORBOARD_DIR)
+        self._writer_class = SummaryWriter
+        self._writer = None
+
+    def rewrite(self, rows: Sequence[dict]) -> None:
+        self.close()
+        if os.path.isdir(self.logdir):
+            shutil.rmtree(self.logdir)
+        self._writer = self._writer_class(self.logdir)
+        for row in rows:
+            self.write(row)
+
+    def write(self, row: dict) -> None:
+        step = int(row["transitions"])
+        for name, value in sorted(row.items()):
+            if name == "transitions":
+                continue
+            for tag, x in scalars(name, value):
+                self._writer.add_scalar(tag, x, step)
+        self._writer.flush()
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+def scalars(name: str, value) -> list[tuple[str, float]]:
+    """(tag, number) pairs of one metric: a scalar is `name`; an array [S, ...] over seeds
+    is `name/seed_<s>[/<i>...]` per seed and `name/mean[/<i>...]` over them."""
+    x = np.asarray(value, np.float64)
+    if x.ndim == 0:
+        return [(name, float(x))]
+    out = []
+    for index in np.ndindex(*x.shape[1:]):
+        suffix = "".join(f"/{i}" for i in index)
+        column = x[(slice(None), *index)]
+        out += [(f"{name}/seed_{s}{suffix}", float(v)) for s, v in enumerate(column)]
+        out.append((f"{name}/mean{suffix}", float(column.mean())))
+    return out

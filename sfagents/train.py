@@ -89,6 +89,7 @@ def run_outputs(
     # Every output's rows are cut back to the checkpoint; the clock resumes from the first's.
     elapsed = [_resume_rows(out.workdir, done_evals, writer) for out in outputs]
     elapsed0 = elapsed[0]
+    boards = _tensorboards(outputs) if writer else {}
 
     stop: list[int] = []
     handlers = {sig: signal.signal(sig, lambda n, _f: stop.append(n)) for sig in _STOP_SIGNALS}
@@ -109,9 +110,12 @@ def run_outputs(
                 "episodes": evals * s.eval_every_episodes,
                 "elapsed_s": elapsed0 + time.time() - start,
             }
-            for out in outputs if writer else ():
+            for i, out in enumerate(outputs if writer else ()):
                 own = {k: v[out.slots].tolist() for k, v in row.items()}
                 metrics.append_row(os.path.join(out.workdir, "metrics.jsonl"), {**own, **shared})
+                if i in boards:
+                    boards[i].write({**own, **shared})
+            bar.set_postfix_str(f"eval return {np.mean(row['eval_return']):.3g}", refresh=False)
             bar.update(s.transitions_per_eval * trainer.num_slots)
             stopping = parallel.any_process(bool(stop))  # processes stop at the same chunk
             if evals % s.checkpoint_every_evals == 0 or evals == s.num_evals or stopping:
@@ -120,6 +124,8 @@ def run_outputs(
                 raise Stop(stop[0] if stop else int(signal.SIGTERM))
     finally:
         bar.close()
+        for board in boards.values():
+            board.close()
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
         ckpt.close()
@@ -152,6 +158,17 @@ def _resume_rows(workdir: str, done_evals: int, writer: bool) -> float:
     if writer:
         metrics.write_rows(rows_path, rows)
     return rows[-1]["elapsed_s"] if rows else 0.0
+
+
+def _tensorboards(outputs: list[Output]) -> dict[int, metrics.TensorBoard]:
+    """The outputs' TensorBoard writers (`train.tensorboard`), by output, each holding the
+    rows metrics.jsonl holds (cut back to the checkpoint on a resume)."""
+    boards = {}
+    for i, out in enumerate(outputs):
+        if out.settings.tensorboard:
+            boards[i] = metrics.TensorBoard(out.workdir)
+            boards[i].rewrite(metrics.read_rows(os.path.join(out.workdir, "metrics.jsonl")))
+    return boards
 
 
 def _module(s: Settings):
@@ -209,7 +226,13 @@ _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 def clear(workdir: str) -> None:
     """Removes a run's outputs (for an explicit restart)."""
-    for name in ("checkpoints", "metrics.jsonl", "results.json", "config.json"):
+    for name in (
+        "checkpoints",
+        "metrics.jsonl",
+        metrics.TENSORBOARD_DIR,
+        "results.json",
+        "config.json",
+    ):
         path = os.path.join(workdir, name)
         if os.path.isdir(path):
             shutil.rmtree(path)

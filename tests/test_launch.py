@@ -23,6 +23,7 @@ import math
 import pathlib
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -265,29 +266,75 @@ def test_a_run_stopped_by_signals_and_killed_resumes_to_the_uninterrupted_run(
 ):
     """One run through every way to stop it, resumed after each: SIGINT and SIGTERM write a
     checkpoint where they stop and exit 128 + signum; SIGKILL leaves the last periodic
-    checkpoint. The run that finishes equals the uninterrupted one."""
+    checkpoint. The run that finishes equals the uninterrupted one. It writes TensorBoard
+    events too, which end as metrics.jsonl's rows, and shows a progress bar."""
     workdir, logs = tmp_path / "run", tmp_path / "logs"
+    board = ("--config.train.tensorboard=True", "--progress=true")
     done = 0
     for signum in (signal.SIGINT, signal.SIGTERM):
-        proc = start(env, workdir, logs)
+        proc = start(env, workdir, logs, *board)
         wait_for_rows(proc, workdir, done + 1, logs)
         proc.send_signal(signum)
         rc, _, stderr = finish(proc, logs)
         assert rc == 128 + signum, stderr[-4000:]
         assert f"stopped by signal {int(signum)}" in stderr
+        assert "eval return" in stderr and "<" in stderr  # tqdm's time left: elapsed<left
         done = len(read_rows(workdir))
         assert done < NUM_EVALS and not (workdir / "results.json").exists()
         assert done in steps(workdir), "no checkpoint at the point where the run stopped"
 
-    proc = start(env, workdir, logs)
+    proc = start(env, workdir, logs, *board)
     wait_for_rows(proc, workdir, done + 2, logs)
     proc.send_signal(signal.SIGKILL)
     assert proc.wait(timeout=TIMEOUT) == -signal.SIGKILL
     assert not (workdir / "results.json").exists()
     assert len(read_rows(workdir)) < NUM_EVALS, "the run finished before it was killed"
 
-    ok(launch(env, workdir))
+    ok(launch(env, workdir, *board))
     assert_same_run(workdir, reference)
+    assert_tensorboard_holds(workdir / "tensorboard", read_rows(workdir))
+
+
+def tensorboard_events(logdir: pathlib.Path) -> dict[tuple[str, int], list[float]]:
+    """Every scalar in the event files under `logdir`: (tag, step) -> values written."""
+    from tensorboardX.proto import event_pb2
+
+    found: dict[tuple[str, int], list[float]] = {}
+    for path in sorted(logdir.rglob("events.out.tfevents.*")):
+        data = path.read_bytes()
+        at = 0
+        while at < len(data):  # TFRecord: length (8), its crc (4), the event, its crc (4)
+            (length,) = struct.unpack("<Q", data[at : at + 8])
+            event = event_pb2.Event.FromString(data[at + 12 : at + 12 + length])
+            at += 16 + length
+            for value in event.summary.value:
+                found.setdefault((value.tag, event.step), []).append(value.simple_value)
+    return found
+
+
+def assert_tensorboard_holds(logdir: pathlib.Path, rows: list[dict]) -> None:
+    """The events are the rows, each once: per seed, their mean, and the shared scalars."""
+    events = tensorboard_events(logdir)
+    want = {}
+    for row in rows:
+        t = row["transitions"]
+        for key in PER_SEED_KEYS:
+            for s, x in enumerate(row[key]):
+                want[(f"{key}/seed_{s}", t)] = x
+            want[(f"{key}/mean", t)] = float(np.mean(row[key]))
+        want[("episodes", t)] = row["episodes"]
+        want[("elapsed_s", t)] = row["elapsed_s"]
+    for key, x in want.items():
+        assert events.get(key) == pytest.approx([x], rel=1e-6, nan_ok=True), key
+    # Nothing else (rows cut back on a resume leave no events): a value per seed and their
+    # mean for each per-seed metric, one for each shared one.
+    count = sum(
+        len(v) + 1 if isinstance(v, list) else 1
+        for row in rows
+        for k, v in row.items()
+        if k != "transitions"
+    )
+    assert sum(map(len, events.values())) == count
 
 
 # -- 3. a finished run ----------------------------------------------------------------------

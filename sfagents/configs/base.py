@@ -171,6 +171,9 @@ def get_config() -> ml_collections.ConfigDict:
     # LLVM's optimisations: sooner, and slower to run (the same returns); for short runs,
     # whose time is mostly compilation (BENCHMARKS.md).
     c.train.final_eval_unoptimised = False
+    # True: TensorBoard event files in DIR/tensorboard beside metrics.jsonl, the same rows
+    # per seed and averaged (sfagents.metrics.TensorBoard; needs tensorboardX).
+    c.train.tensorboard = False
     # Each device trains its seeds in this many groups, one group after the other: less
     # state in the cache at once, which can speed up large networks on a processor with a
     # large cache and slow them on another (BENCHMARKS.md); it changes the numbers in the
