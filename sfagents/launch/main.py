@@ -1,7 +1,10 @@
 """One job from a config file: `config.job` is train, gpi_eval, phi_learning, phi_features
 or build_library.
 
-  python -m launch.main --config=dqn_w3[:quick] --workdir=DIR [--config.a.b=value ...]
+  sfagents-train --config=dqn_w3[:quick] --workdir=DIR [--config.a.b=value ...]
+  python -m launch.main ...    (the same, in a clone)
+
+--config names a shipped config (sfagents/configs/) by name, or any config file by path.
 
 Every kind of job (`JOBS`) follows the same rules. Running the same command on
 an existing DIR resumes it (a training run from its latest checkpoint); on a

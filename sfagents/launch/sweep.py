@@ -1,7 +1,8 @@
 """A sweep: the product of `--sweep` axes over a config, batched, sharded, resumable.
 
-  python -m launch.sweep --config=dqn_w3:quick --workdir=DIR \\
+  sfagents-sweep --config=dqn_w3:quick --workdir=DIR \\
       --sweep='learner.learning_rate=[1e-4,3e-4,1e-3]' --sweep='seed=range(10)'
+  python -m launch.sweep ...   (the same, in a clone)
 
 Each member (one value per axis) gets DIR/<member>/ with the files of a
 `launch.main` run; members that differ only in the seed, the learning rate or
