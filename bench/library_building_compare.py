@@ -45,6 +45,36 @@ _OURS_ONLY = flags.DEFINE_bool(
     "ours_only", False, "Run sfagents' side only (the baseline may be running)."
 )
 _OVERRIDES = flags.DEFINE_multi_string("override", [], "more --config.FIELD=VALUE for ours.")
+_PRESET = flags.DEFINE_enum(
+    "preset", "default", ["default", "equal_steps"],
+    "default: sfagents/configs/build_library.py's budgets; equal_steps: EQUAL_STEPS.",
+)  # fmt: skip
+
+# Within morl-baselines' 5,000 steps per seed: a replay learner (8 sampled steps per
+# transition, one environment, a target network, epsilon from 1 down to 0.05) and a few
+# short policies; found by a search over these fields on Deep Sea Treasure (seeds 0-2,
+# BENCHMARKS.md) and used as they are on the other two.
+_REPLAY = (
+    "actor.num_envs=1", "learner.replay_min_size=100", "learner.replay_batch_size=64",
+    "learner.replay_updates=8", "learner.target_period=1000", "actor.epsilon_start=1.0",
+    "actor.epsilon=0.05", "build.reuse=False",
+)  # fmt: skip
+EQUAL_STEPS = {  # env: (episodes per policy, most policies, replay capacity = steps a policy)
+    "deep_sea_treasure": (25, 2, 2500),  # 100-step episodes: 2 x 2,500 steps
+    "four_room": (6, 4, 1200),  # 200-step episodes: up to 4 x 1,200 steps
+    "minecart": (1, 5, 1000),  # 1,000-step episodes: up to 5 x 1,000 steps
+}
+
+
+def preset() -> list[str]:
+    if _PRESET.value == "default":
+        return []
+    episodes, policies, steps = EQUAL_STEPS[_ENV.value]
+    return list(_REPLAY) + [
+        f"train.num_episodes={episodes}", f"train.eval_every_episodes={episodes}",
+        f"build.max_policies={policies}", f"learner.replay_capacity={steps}",
+        f"actor.epsilon_decay_transitions={steps}",
+    ]  # fmt: skip
 
 
 def run_ours(baseline: dict) -> None:
@@ -61,7 +91,7 @@ def run_ours(baseline: dict) -> None:
         f"--workdir={_WORKDIR.value}", "--noprogress",
         f"--config.num_seeds={seeds}", f"--config.learner.discount={baseline['gamma']}",
         f"--config.build.ref_point=({ref})",
-        *[f"--config.{o}" for o in _OVERRIDES.value],
+        *[f"--config.{o}" for o in preset() + _OVERRIDES.value],
     ]  # fmt: skip
     subprocess.run(command, check=True, cwd=ROOT)
 
