@@ -44,7 +44,7 @@ class Output(NamedTuple):
 
     Attributes:
       settings: the run's own settings (its seed and num_seeds among them).
-      workdir: its directory, already holding its `config.json`.
+      workdir: its directory (the launchers write its `config.json` there first).
       start: its first slot in the trainer.
     """
 
@@ -60,7 +60,7 @@ class Output(NamedTuple):
 def run(settings: Settings, workdir: str, progress: bool = True) -> dict:
     """Trains (or resumes) the run in `workdir` to the end; returns and writes results.json.
 
-    `workdir` must already hold the run's `config.json` (the launcher writes it).
+    The launcher writes the run's `config.json` into `workdir` first; nothing here reads it.
     """
     checkpoints = os.path.join(workdir, "checkpoints")
     return run_outputs(Trainer(settings), [Output(settings, workdir)], checkpoints, progress)[0]
