@@ -1,6 +1,6 @@
-"""`python -m launch.main`: sfagents/launch/main.py."""
+"""`python -m launch.main` in a clone: sfagents/launch/main.py, run as the program."""
+
+import runpy
 
 if __name__ == "__main__":
-    from launch import shim
-
-    shim.run("main")
+    runpy.run_module("sfagents.launch.main", run_name="__main__", alter_sys=True)

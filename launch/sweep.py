@@ -1,6 +1,6 @@
-"""`python -m launch.sweep`: sfagents/launch/sweep.py."""
+"""`python -m launch.sweep` in a clone: sfagents/launch/sweep.py, run as the program."""
+
+import runpy
 
 if __name__ == "__main__":
-    from launch import shim
-
-    shim.run("sweep")
+    runpy.run_module("sfagents.launch.sweep", run_name="__main__", alter_sys=True)
