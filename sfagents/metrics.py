@@ -63,38 +63,31 @@ class TensorBoard:
 
     Each row is written at step `transitions` (per seed): a per-seed value [S, ...] as
     `<name>/seed_<s>` and its mean over the seeds as `<name>/mean` (trailing axes add
-    `/<i>`), a shared scalar (`episodes`, `elapsed_s`) as `<name>`. `rewrite` replaces the
-    files with the given rows, so that after a resume they hold what metrics.jsonl holds.
+    `/<i>`), a shared scalar (`episodes`, `elapsed_s`) as `<name>`. The writer starts
+    from `rows`, the rows metrics.jsonl holds, in place of any earlier files: after a
+    resume the events are those rows, not the ones written past the checkpoint.
     """
 
-    def __init__(self, workdir: str):
+    def __init__(self, workdir: str, rows: Sequence[dict]):
         from tensorboardX import SummaryWriter  # config.validate checked it is there
 
-        self.logdir = os.path.join(workdir, TENSORBOARD_DIR)
-        self._writer_class = SummaryWriter
-        self._writer = None
-
-    def rewrite(self, rows: Sequence[dict]) -> None:
-        self.close()
-        if os.path.isdir(self.logdir):
-            shutil.rmtree(self.logdir)
-        self._writer = self._writer_class(self.logdir)
+        logdir = os.path.join(workdir, TENSORBOARD_DIR)
+        if os.path.isdir(logdir):
+            shutil.rmtree(logdir)
+        self._writer = SummaryWriter(logdir)
         for row in rows:
             self.write(row)
 
     def write(self, row: dict) -> None:
         step = int(row["transitions"])
         for name, value in sorted(row.items()):
-            if name == "transitions":
-                continue
-            for tag, x in scalars(name, value):
-                self._writer.add_scalar(tag, x, step)
+            if name != "transitions":
+                for tag, x in scalars(name, value):
+                    self._writer.add_scalar(tag, x, step)
         self._writer.flush()
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+        self._writer.close()
 
 
 def scalars(name: str, value) -> list[tuple[str, float]]:

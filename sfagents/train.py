@@ -163,12 +163,13 @@ def _resume_rows(workdir: str, done_evals: int, writer: bool) -> float:
 def _tensorboards(outputs: list[Output]) -> dict[int, metrics.TensorBoard]:
     """The outputs' TensorBoard writers (`train.tensorboard`), by output, each holding the
     rows metrics.jsonl holds (cut back to the checkpoint on a resume)."""
-    boards = {}
-    for i, out in enumerate(outputs):
-        if out.settings.tensorboard:
-            boards[i] = metrics.TensorBoard(out.workdir)
-            boards[i].rewrite(metrics.read_rows(os.path.join(out.workdir, "metrics.jsonl")))
-    return boards
+    return {
+        i: metrics.TensorBoard(
+            out.workdir, metrics.read_rows(os.path.join(out.workdir, "metrics.jsonl"))
+        )
+        for i, out in enumerate(outputs)
+        if out.settings.tensorboard
+    }
 
 
 def _module(s: Settings):
