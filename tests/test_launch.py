@@ -445,6 +445,7 @@ BAD_INPUT = [
     ("w_wrong_length", ["--config.env.w=(1.0,2.0,3.0)"], ["env.w", "3.0"]),
     ("eval_not_a_divisor", ["--config.train.eval_every_episodes=7"], ["eval_every_episodes", "7"]),
     ("bad_config_argument", [f"--config={ROOT}/sfagents/configs/dqn_w3.py:quik"], ["quik"]),
+    ("bad_argument_of_a_config_named_apart", ["--config", "dqn_w3:quik"], ["quik"]),
     (
         "missing_config_file",
         [f"--config={ROOT}/sfagents/configs/nothere.py"],
@@ -539,7 +540,7 @@ def bad_input_runs(env, tmp_path_factory) -> dict:
         workdir = None if "--no-workdir" in args else cwd / "run"
         config = None if "--no-config" in args else f"{ROOT}/sfagents/configs/{FILE}"
         args = [a for a in args if a not in ("--no-workdir", "--no-config")]
-        if any(a.startswith("--config=") for a in args):
+        if any(a == "--config" or a.startswith("--config=") for a in args):
             config = None
         commands[name] = (command(workdir, *args, config=config, common=False)[3:], cwd)
 
