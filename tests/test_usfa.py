@@ -133,7 +133,7 @@ def test_a_trained_usfa_is_a_library_member_gpi_and_constrained_gpi_read(tmp_pat
     np.testing.assert_array_equal(action, want)
     # constrained GPI needs the discount the SFs were trained with (recorded on export)
     from sfagents import gpi_eval
-    from sfagents.launch import main as launch_main
+    from sfagents.launch import jobs
 
     assert gpi_eval.discounts(lib) == {0.9}
     g = base.get_config()
@@ -141,11 +141,9 @@ def test_a_trained_usfa_is_a_library_member_gpi_and_constrained_gpi_read(tmp_pat
     g.gpi_eval.libraries = (f"U={tmp_path / 'library'}",)
     g.learner.discount = 0.95
     with pytest.raises(SystemExit):
-        launch_main.validate_gpi_eval(g, str(tmp_path / "eval"))
+        jobs.validate_gpi_eval(g, str(tmp_path / "eval"))
     g.learner.discount = 0.9
-    assert launch_main.validate_gpi_eval(g, str(tmp_path / "eval")) == {
-        "U": str(tmp_path / "library")
-    }
+    assert jobs.validate_gpi_eval(g, str(tmp_path / "eval")) == {"U": str(tmp_path / "library")}
     # and omega executes its chosen w by GPI over the candidates C(w)
     agent = omega.make(
         lib.env.inputs(),

@@ -29,7 +29,8 @@ import sys
 from absl import app, flags, logging
 
 from sfagents.launch import main as launch_main  # its flags (--config, --workdir, ...) and set-up
-from sfagents.launch.main import fail, refuse_changed, resolved
+from sfagents.launch.jobs import fail
+from sfagents.launch.main import refuse_changed, resolved
 
 _SWEEP = flags.DEFINE_multi_string("sweep", [], "An axis: field=[v1,v2,...] or field=range(a,b).")
 _COORDINATOR = flags.DEFINE_string("coordinator_address", None, "host:port of process 0.")

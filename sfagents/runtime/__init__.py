@@ -2,8 +2,9 @@
 
 Nothing here changes a number a run computes, and nothing here happens until a launcher
 calls `enable()`: importing `sfagents` or any of its modules leaves JAX as it is, so
-library code run from a plain Python session is plain JAX. `enable()` (launch/main.py,
-and launch/sweep.py through it; bench scripts that time work in their own process):
+library code run from a plain Python session is plain JAX. `enable()` (the launchers:
+sfagents/launch/main.py, and sweep.py through it; bench scripts that time work in their
+own process):
 
 - keeps compiled programs across runs (`cache`: JAX's persistent compilation cache, in
   ~/.cache/sfagents/jax unless JAX_COMPILATION_CACHE_DIR says otherwise);
