@@ -46,6 +46,7 @@ _LONGEST_FIRST = [
     "test_feature_learning.py",
     "test_library_building.py",
     "test_tabular_sf.py",
+    "test_conditioned.py",
     "test_sweep.py",
     "test_tutorial.py",
     "test_custom_env.py",

@@ -49,6 +49,17 @@ def comparable(results: dict) -> dict:
     return out
 
 
+def assert_exact_calls(results: dict, exact: list) -> None:
+    """Every seed asked exact OLS's w's on the bandit, in its order, and ended with the CCS."""
+    for seed in results["per_seed"]:
+        w, v = np.asarray(seed["w"]), np.asarray(seed["v"])
+        np.testing.assert_allclose(w, [s.w for s in exact], atol=1e-6)
+        # at a corner two arms tie: either is a right answer, so compare utilities
+        np.testing.assert_allclose(np.sum(w * v, 1), [s.w @ s.v for s in exact], atol=1e-5)
+        distinct = np.unique(np.round(v, 5), axis=0)
+        np.testing.assert_allclose(distinct, np.unique(np.round(CCS, 5), axis=0), atol=1e-5)
+
+
 def test_learned_sfols_asks_what_exact_ols_asks_and_resumes_to_the_same_numbers(tmp_path):
     """On the bandit the SF agent learns each w's best arm, so SFOLS must make exact OLS's
     calls, in its order (2k - 1 of them for k CCS points in two objectives), and end with
@@ -61,13 +72,8 @@ def test_learned_sfols_asks_what_exact_ols_asks_and_resumes_to_the_same_numbers(
     config = bandit_config()
     workdir = str(tmp_path / "build")
     results = builder.run(config, workdir, builder.validate(config), progress=False)
+    assert_exact_calls(results, exact)
     for seed in results["per_seed"]:
-        w, v = np.asarray(seed["w"]), np.asarray(seed["v"])
-        np.testing.assert_allclose(w, [s.w for s in exact], atol=1e-6)
-        # at a corner two arms tie: either is a right answer, so compare utilities
-        np.testing.assert_allclose(np.sum(w * v, 1), [s.w @ s.v for s in exact], atol=1e-5)
-        distinct = np.unique(np.round(v, 5), axis=0)
-        np.testing.assert_allclose(distinct, np.unique(np.round(CCS, 5), axis=0), atol=1e-5)
         assert seed["env_steps"] == len(exact) * 2000
     assert results["final"]["eum"]["mean"] == pytest.approx(
         np.mean(np.max(results["eval_weights"] @ CCS.T, axis=1)), abs=1e-5

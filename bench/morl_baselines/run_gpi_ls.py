@@ -1,4 +1,4 @@
-"""Run morl-baselines' GPI-LS on an MO-Gymnasium environment and record its fronts.
+"""Run morl-baselines' GPI-LS or GPI-PD on an MO-Gymnasium environment and record its fronts.
 
 The morl-baselines side of the side-by-side benchmark (issue 23 item 4). Runs inside
 bench/.venv-morl (made by setup.sh), never in sfagents' own environment:
@@ -8,7 +8,9 @@ bench/.venv-morl (made by setup.sh), never in sfagents' own environment:
         --eval_every_steps 2000 --out runs/morl_baselines/dst.json
 
 The algorithm is the library's own: `GPIPD` with `dyna=False, gpi_pd=False` (GPI-LS),
-or, with `--impl jax`, the library's JAX `GPILS`, both driven by their own `train(...)`
+or, with `--algo gpi_pd`, `GPIPD` as its class and examples/gpi_pd_minecart.py run it
+(Dyna with a learned model ensemble, GPI-prioritised replay); with `--impl jax`, the
+library's JAX `GPILS`, both driven by their own `train(...)`
 (linear support with `weight_selection_algo="gpi-ls"`). This script only adds a hook:
 every `--eval_every_steps` environment steps it evaluates the GPI policy on each
 evaluation weight with morl-baselines' `policy_evaluation_mo` (on an environment of its
@@ -61,12 +63,30 @@ ENVS = {
 # the Minecart example with gpi_pd=False and as the JAX GPILS defaults to.
 COMMON_HP = dict(per=False, use_gpi=True)
 TORCH_ONLY = ("tau", "max_grad_norm", "dyna", "gpi_pd", "device")
+# GPI-PD: prioritised replay and the model's Dyna rollouts on; Minecart's model settings are
+# the example's (the others keep the class defaults).
+GPI_PD_HP = dict(per=True, use_gpi=True)
+GPI_PD_MODEL = {
+    "minecart-v0": dict(
+        alpha_per=0.6,
+        min_priority=0.01,
+        dynamics_uncertainty_threshold=1.5,
+        dynamics_net_arch=[256, 256, 256],
+        dynamics_buffer_size=int(1e5),
+        dynamics_rollout_batch_size=25000,
+        dynamics_rollout_freq=250,
+        dynamics_rollout_starts=5000,
+        dynamics_rollout_len=1,
+        real_ratio=0.5,
+    )
+}
 
 
 def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", required=True, choices=sorted(ENVS))
     p.add_argument("--impl", default="torch", choices=["torch", "jax"])
+    p.add_argument("--algo", default="gpi_ls", choices=["gpi_ls", "gpi_pd"])
     p.add_argument("--total_steps", type=int, required=True)
     p.add_argument("--seeds", type=int, default=1, help="run seeds 0..n-1, one after another")
     p.add_argument("--eval_every_steps", type=int, default=1000)
@@ -195,6 +215,13 @@ def uniform_replay_fix(base):
     return Fixed
 
 
+ALGO_NAMES = {"gpi_ls": "GPI-LS", "gpi_pd": "GPI-PD"}
+
+
+def _every_250(t):
+    return 250
+
+
 def run_seed(args, seed, cfg, weights, on_point) -> dict:
     import mo_gymnasium as mo_gym
     from morl_baselines.common.evaluation import seed_everything
@@ -209,7 +236,12 @@ def run_seed(args, seed, cfg, weights, on_point) -> dict:
     if args.impl == "torch":
         from morl_baselines.multi_policy.gpi_pd.gpi_pd import GPIPD
 
-        base, extra = uniform_replay_fix(GPIPD), dict(dyna=False, gpi_pd=False, device="cpu")
+        if args.algo == "gpi_pd":
+            # the example's dynamics_train_freq=lambda t: 250 (a callable: not a JSON --hp)
+            base = GPIPD
+            extra = dict(dyna=True, gpi_pd=True, device="cpu", dynamics_train_freq=_every_250)
+        else:
+            base, extra = uniform_replay_fix(GPIPD), dict(dyna=False, gpi_pd=False, device="cpu")
     else:
         from morl_baselines.multi_policy.gpi_ls_jax.gpi_ls_jax import GPILS
 
@@ -262,7 +294,12 @@ def main() -> None:
     from morl_baselines.common.weights import equally_spaced_weights
 
     env_cfg = ENVS[args.env]
-    hp = {**env_cfg["hp"], **COMMON_HP}
+    if args.algo == "gpi_pd":
+        if args.impl != "torch":
+            raise SystemExit("--algo gpi_pd is morl-baselines' torch GPIPD: use --impl torch")
+        hp = {**env_cfg["hp"], **GPI_PD_MODEL.get(args.env, {}), **GPI_PD_HP}
+    else:
+        hp = {**env_cfg["hp"], **COMMON_HP}
     for item in args.hp:
         key, value = item.split("=", 1)
         hp[key] = json.loads(value)
@@ -282,7 +319,7 @@ def main() -> None:
 
     out = Path(args.out)
     result = dict(
-        implementation=f"morl-baselines GPI-LS ({args.impl})",
+        implementation=f"morl-baselines {ALGO_NAMES[args.algo]} ({args.impl})",
         env=args.env,
         gamma=cfg["gamma"],
         ref_point=cfg["ref_point"],

@@ -121,6 +121,9 @@ def get_config() -> ml_collections.ConfigDict:
     c.build.method = "sfols"  # "sfols", "gpi_ls", "random" or "extremes"
     c.build.max_policies = 10  # iterations: one new policy per seed each (train.* its budget)
     c.build.tolerance = 1e-3  # a corner is asked only if its priority is above this
+    # the first this many iterations ask the method's best corner whatever its priority, as
+    # morl-baselines' GPI-LS runs its max_iter (a learned answer can hide what is left)
+    c.build.min_policies = 0
     c.build.eval_weights = ()  # the weights EUM is over; (): the simplex lattice below
     c.build.eval_divisions = 10  # the lattice's spacing 1 / divisions
     c.build.test_tasks = ()  # tasks GPI is scored on (against their optima where tabular)
@@ -133,7 +136,8 @@ def get_config() -> ml_collections.ConfigDict:
     c.build.faces = ()
     c.build.test_discount = 0.0  # gamma of the test tasks' returns; 0: learner.discount
     # Who answers each call: "network" (an SF network per policy, `train.run`), "tabular"
-    # (psi tables over a tabular environment's states), "auto": tabular where the env is
+    # (psi tables over a tabular environment's states), "usfa" (one w-conditioned network
+    # per seed learned across the build), "auto": tabular where the env is, else network
     c.build.learner = "auto"
     # the tabular learner (sfagents/library_building/tabular.py)
     c.build.tabular = ml_collections.ConfigDict()
@@ -149,6 +153,24 @@ def get_config() -> ml_collections.ConfigDict:
     c.build.tabular.epsilon_start = 1.0
     c.build.tabular.epsilon_decay = 0.5  # ... over this share of each policy's steps
     c.build.tabular.psi_init = 1.0  # a fresh table's entries: optimism, for exploration
+    # the w-conditioned network learner, GPI-LS's (sfagents/library_building/conditioned.py);
+    # its network is network.hidden wide
+    c.build.usfa = ml_collections.ConfigDict()
+    c.build.usfa.num_envs = 4  # environments stepped together per seed
+    c.build.usfa.batch_size = 128  # transitions per update
+    c.build.usfa.updates = 1  # Adam steps per step of the num_envs environments
+    c.build.usfa.learning_rate = 3e-4
+    c.build.usfa.target_every = 200  # updates between copies into the target network
+    c.build.usfa.capacity = 200_000  # the buffer's size per seed (a multiple of num_envs)
+    c.build.usfa.learning_starts = 100  # environment steps per seed before the first update
+    c.build.usfa.own_fraction = 0.5  # share of each batch on the new w (the rest: drawn from M)
+    c.build.usfa.share_buffer = True  # one buffer per seed across all iterations
+    c.build.usfa.gpi_act = True  # act by GPI over the support M (else by psi(s, a, w) alone)
+    c.build.usfa.gpi_targets = True  # bootstrap from GPI over M at s' (else Q-learning on w)
+    c.build.usfa.resample_w = True  # act for a w drawn from M after each episode (morl's)
+    c.build.usfa.epsilon = 0.05  # epsilon-greedy: falls from epsilon_start to epsilon ...
+    c.build.usfa.epsilon_start = 1.0
+    c.build.usfa.epsilon_decay = 50_000  # ... over the build's first this many steps per seed
 
     c.network = ml_collections.ConfigDict()
     c.network.hidden = (64, 128)  # ReLU torso widths

@@ -5,7 +5,8 @@
 
 env: four_room, deep_sea_treasure, minecart or scavenger; method: sfols, gpi_ls, random or
 extremes; learner: auto (tabular SFs where the environment is tabular, Four-Room and Deep
-Sea Treasure, else SF networks), network or tabular;
+Sea Treasure, else SF networks), network, tabular or usfa (one w-conditioned network per
+seed, GPI-LS's learner);
 weights=FILE: the evaluation weights, a JSON list of task vectors (default: the lattice).
 Every iteration trains one new SF policy per seed for the w its method asks (train.* is
 that policy's budget) and scores GPI over the library so far: EUM over the evaluation

@@ -6,7 +6,8 @@ iteration k:
 
   1. each seed chooses its next task vector w_s from its own calls so far (`methods`);
   2. one new policy per seed is trained for its w_s, all seeds together, by the learner
-     (`oracles`: tabular SFs, or an SF network's `train.run` in DIR/iterations/<k>); with
+     (`oracles`: tabular SFs, an SF network's `train.run` in DIR/iterations/<k>, or one
+     w-conditioned network per seed that learns on across iterations); with
      `reuse` each new policy starts from the seed's policy best for w_s
      (max_i w_s . v_i);
   3. the seed's library grows by that policy, and the oracle's answer for w_s is the
@@ -41,7 +42,7 @@ from sfagents import config as config_lib
 from sfagents import metrics, morl_metrics
 from sfagents.checks import check, get_float, get_int
 from sfagents.envs import exact
-from sfagents.library_building import linear_support, methods, oracles, tabular
+from sfagents.library_building import conditioned, linear_support, methods, oracles, tabular
 
 
 class Build(NamedTuple):
@@ -49,6 +50,7 @@ class Build(NamedTuple):
 
     method: str
     max_policies: int
+    min_policies: int  # iterations asked whatever the priority (learned answers mislead)
     tolerance: float
     eval_weights: np.ndarray  # [K, D]
     test_tasks: np.ndarray  # [T, D], T may be 0
@@ -58,11 +60,12 @@ class Build(NamedTuple):
     reuse: bool
     faces: np.ndarray | None  # [F, D] sign vectors; None: the simplex
     test_discount: float
-    learner: str  # "network" or "tabular" (`oracles`)
-    tabular: tabular.Settings | None  # the tabular learner's, None for the network's
+    learner: str  # "network", "tabular" or "usfa" (`oracles`)
+    tabular: tabular.Settings | None  # the tabular learner's, else None
+    usfa: conditioned.Settings | None  # the w-conditioned learner's, else None
 
 
-LEARNERS = ("auto", "network", "tabular")
+LEARNERS = ("auto", "network", "tabular", "usfa")
 
 
 def validate(config) -> tuple[config_lib.Settings, Build]:
@@ -98,16 +101,18 @@ def validate(config) -> tuple[config_lib.Settings, Build]:
     check(
         "build.learner",
         c.learner,
-        learner == "network" or exact.is_tabular(settings.env),
-        f"'network' or 'auto' for env {settings.env_name!r}, which is not tabular "
+        learner != "tabular" or exact.is_tabular(settings.env),
+        f"'network', 'usfa' or 'auto' for env {settings.env_name!r}, which is not tabular "
         "(the tabular learner needs enumerate_states, start_states, state_index and a "
         "deterministic step)",
     )
     return settings, Build(
         learner=learner,
         tabular=_tabular(config, settings) if learner == "tabular" else None,
+        usfa=_usfa(config, settings) if learner == "usfa" else None,
         method=c.method,
         max_policies=get_int(config, "build.max_policies", 1),
+        min_policies=get_int(config, "build.min_policies", 0),
         tolerance=get_float(config, "build.tolerance", 0.0),
         eval_weights=weights,
         test_tasks=_vectors(c.test_tasks, "build.test_tasks", d),
@@ -148,6 +153,41 @@ def _tabular(config, settings) -> tabular.Settings:
     )
 
 
+def _usfa(config, settings) -> conditioned.Settings:
+    u = config.build.usfa
+    for name in ("share_buffer", "gpi_act", "gpi_targets", "resample_w"):
+        check(f"build.usfa.{name}", u[name], isinstance(u[name], bool), "True or False")
+    num_envs = get_int(config, "build.usfa.num_envs", 1)
+    capacity = get_int(config, "build.usfa.capacity", 1)
+    check(
+        "build.usfa.capacity",
+        capacity,
+        capacity % num_envs == 0,
+        f"a multiple of build.usfa.num_envs={num_envs}",
+    )
+    return conditioned.Settings(
+        num_envs=num_envs,
+        batch_size=get_int(config, "build.usfa.batch_size", 1),
+        updates=get_int(config, "build.usfa.updates", 1),
+        learning_rate=get_float(config, "build.usfa.learning_rate", 0.0, low_open=True),
+        target_every=get_int(config, "build.usfa.target_every", 1),
+        capacity=capacity,
+        learning_starts=get_int(config, "build.usfa.learning_starts", 0),
+        own_fraction=get_float(config, "build.usfa.own_fraction", 0.0, 1.0),
+        share_buffer=u.share_buffer,
+        gpi_act=u.gpi_act,
+        gpi_targets=u.gpi_targets,
+        resample_w=u.resample_w,
+        steps=settings.total_transitions,
+        epsilon=get_float(config, "build.usfa.epsilon", 0.0, 1.0),
+        epsilon_start=get_float(config, "build.usfa.epsilon_start", 0.0, 1.0),
+        epsilon_decay=get_int(config, "build.usfa.epsilon_decay", 0),
+        gamma=settings.discount,
+        hidden=tuple(settings.hidden),
+        torso=settings.torso,
+    )
+
+
 def _vectors(value, field: str, d: int, simplex: bool = False) -> np.ndarray:
     where = "on the simplex (>= 0, summing to 1)" if simplex else "of finite numbers"
     ok = isinstance(value, tuple | list) and all(
@@ -181,9 +221,8 @@ def run(config, workdir: str, checked, progress: bool = True) -> dict:
     S = settings.num_seeds
     seeds = Seeds([[] for _ in range(S)], [[] for _ in range(S)], np.zeros(S, bool))
     optimal = _optima(settings, build)
-    learner = (oracles.Tabular if build.learner == "tabular" else oracles.Network)(
-        config, settings, build
-    )
+    learners = {"tabular": oracles.Tabular, "usfa": oracles.Conditioned}
+    learner = learners.get(build.learner, oracles.Network)(config, settings, build)
     records = []
     for k in range(build.max_policies):
         folder = os.path.join(workdir, "iterations", str(k))
@@ -197,8 +236,8 @@ def run(config, workdir: str, checked, progress: bool = True) -> dict:
                 break
             ws, gains = choice
             os.makedirs(folder, exist_ok=True)
-            learner.train(k, folder, ws, seeds, progress)
-            record = {"iteration": k, "w": ws.tolist(), "priority": gains.tolist()}
+            trained = learner.train(k, folder, ws, seeds, progress)
+            record = {"iteration": k, "w": ws.tolist(), "priority": gains.tolist(), **trained}
             record.update(active=(~seeds.done).tolist(), train_seconds=time.time() - start)
         learner.absorb(k, folder, record, seeds)
         if "v" not in record:  # a new iteration: scored, then recorded
@@ -219,24 +258,29 @@ def _choose(config, build: Build, seeds: Seeds, learner, settings, k: int):
     by GPI's gains and, where none is above the tolerance, by OLS's bounds."""
     S, D = settings.num_seeds, settings.env.num_features
     proposals = []
+    rngs = [np.random.default_rng([config.seed, s, k]) for s in range(S)]
     for s in range(S):
-        rng = np.random.default_rng([config.seed, s, k])
         proposals.append(
             (np.zeros((0, D)), np.zeros(0))
             if seeds.done[s]
-            else methods.propose(build.method, seeds.steps[s], D, rng, build.faces)
+            else methods.propose(build.method, seeds.steps[s], D, rngs[s], build.faces)
         )
     corners = [len(c) and not np.isinf(g).any() for c, g in proposals]
     gpi = None
     if build.method == "gpi_ls" and any(corners):
         gpi = _gpi_priorities(settings, build, learner, seeds, proposals, corners, k)
     ws, gains = np.zeros((S, D)), np.full(S, -np.inf)
+    # below min_policies a method asks its best candidate whatever its priority
+    tolerance = -np.inf if k < build.min_policies else build.tolerance
     for s, (candidates, priorities) in enumerate(proposals):
         choice = None
         if gpi is not None and corners[s]:
-            choice = linear_support.pick(candidates, gpi[s], build.tolerance)
+            choice = linear_support.pick(candidates, gpi[s], tolerance)
         if choice is None:
-            choice = linear_support.pick(candidates, priorities, build.tolerance)
+            choice = linear_support.pick(candidates, priorities, tolerance)
+        if choice is None and k < build.min_policies:  # nothing to ask: a random w
+            random = methods.propose("random", seeds.steps[s], D, rngs[s], build.faces)
+            choice = random[0][0], -np.inf
         if choice is None:
             seeds.done[s] = True
             ws[s] = seeds.steps[s][-1].w if seeds.steps[s] else np.eye(D)[0]
@@ -295,6 +339,7 @@ def _score(settings, build: Build, learner, record: dict, optimal: dict, k: int)
         key = _key(settings, k, "test")
         returns = learner.test_returns(build.test_tasks, key, n, build.test_discount)  # [S, T]
         out["test_return"] = returns.mean(axis=1).tolist()
+        out["test_returns"] = returns.tolist()
         if "test_tasks" in optimal:
             best = optimal["test_tasks"]
             scores = morl_metrics.per_task_scores(returns, best)  # [S, T]
@@ -374,12 +419,16 @@ def _results(settings, build: Build, seeds: Seeds, records: list, optimal: dict)
         ccs = optimal["ccs"]
         found = [_found(ccs, np.asarray(f)) for f in records[-1]["front"]]
         out["exact_ccs"] = {"points": ccs.tolist(), "found": metrics.mean_sem(found)}
-    if "test_scores" in records[-1]:  # the last library's score on each test task
-        scores = np.asarray(records[-1]["test_scores"])  # [S, T]
-        out["test_tasks"] = [
-            {"w": w.tolist(), "optimal": float(best), "score": metrics.mean_sem(scores[:, t])}
-            for t, (w, best) in enumerate(zip(build.test_tasks, optimal["test_tasks"], strict=True))
-        ]
+    if "test_returns" in records[-1]:  # the last library on each test task
+        returns = np.asarray(records[-1]["test_returns"])  # [S, T]
+        scores = np.asarray(records[-1].get("test_scores", np.full_like(returns, np.nan)))
+        out["test_tasks"] = []
+        for t, w in enumerate(build.test_tasks):
+            row = {"w": w.tolist(), "return": metrics.mean_sem(returns[:, t])}
+            if "test_tasks" in optimal:
+                row["optimal"] = float(optimal["test_tasks"][t])
+                row["score"] = metrics.mean_sem(scores[:, t])
+            out["test_tasks"].append(row)
     return out
 
 

@@ -11,11 +11,16 @@ policy per seed for the w its seed asks, and evaluates GPI over every seed's lib
            are not written (Four-Room's are 33 MB per policy and seed): a resumed job
            retrains its recorded iterations from their seeds, seconds each, and checks
            each against its record.
+  usfa     one w-conditioned network psi(s, a, z) per seed, learned across the build on
+           the support M of the w's asked so far from one shared buffer, GPI acting and
+           GPI targets (`conditioned`), GPI-LS's learner; GPI evaluated by episodes. Its
+           buffers are not written: a resume retrains, as the tabular learner's does.
 
-Both: `train(k, folder, ws, seeds)` trains iteration k (`seeds`: every seed's calls
-before it, and which seeds are done), `absorb` takes iteration k's record (on a resume,
-one an earlier process wrote), `value_vectors` and `test_returns` evaluate GPI over the
-libraries so far, `save` writes what the learner keeps.
+All: `train(k, folder, ws, seeds)` trains iteration k (`seeds`: every seed's calls
+before it, and which seeds are done) and returns what its record keeps besides; `absorb`
+takes iteration k's record (on a resume, one an earlier process wrote); `value_vectors`
+and `test_returns` evaluate GPI over the libraries so far; `save` writes what the learner
+keeps.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import numpy as np
 from sfagents import config as config_lib
 from sfagents import library, metrics
 from sfagents.envs import exact
-from sfagents.library_building import linear_support, tabular
+from sfagents.library_building import conditioned, linear_support, tabular
 
 
 def iteration_config(config, policies, init: str = "") -> ml_collections.ConfigDict:
@@ -65,7 +70,7 @@ class Network:
         self.config, self.settings, self.build = config, settings, build
         self.grown = None
 
-    def train(self, k: int, folder: str, ws: np.ndarray, seeds, progress: bool) -> None:
+    def train(self, k: int, folder: str, ws: np.ndarray, seeds, progress: bool) -> dict:
         from sfagents import train
 
         init = ""
@@ -75,6 +80,7 @@ class Network:
         metrics.write_json(os.path.join(folder, "config.json"), run_config.to_dict())
         if not os.path.exists(os.path.join(folder, "results.json")):
             train.run(config_lib.validate(run_config), folder, progress=progress)
+        return {}
 
     def absorb(self, k: int, folder: str, record: dict, seeds) -> None:
         member = self._member(folder, seeds)
@@ -131,7 +137,33 @@ def _set_row(x, s: int, row) -> np.ndarray:
     return out
 
 
-class Tabular:
+class _Retrained:
+    """What the learners whose state is not written share (module docstring): a resumed
+    job's recorded iterations are retrained when first needed, each checked against its
+    record (`_check`)."""
+
+    def absorb(self, k: int, folder: str, record: dict, seeds) -> None:
+        if self.count <= k:  # recorded by an earlier process: retrained when first needed
+            ws = np.asarray(record["w"])
+            self.pending.append((k, ws, self._inputs(seeds, ws, k), ~seeds.done, folder, record))
+
+    def _inputs(self, seeds, ws, k: int):
+        """What iteration k trains from besides its w's (None)."""
+
+    def _catch_up(self) -> None:
+        while self.pending:
+            k, ws, inputs, active, folder, record = self.pending.pop(0)
+            self._train(k, ws, inputs, active)
+            got, recorded = self._check(ws, active, record)
+            if not np.allclose(got[active], recorded[active], rtol=1e-5, atol=1e-5):
+                raise RuntimeError(
+                    f"{folder}: retraining iteration {k} on resume gave {got.tolist()}, not "
+                    f"the recorded {recorded.tolist()}: the config, the seed, the device "
+                    "count or the machine changed; resume with --restart"
+                )
+
+
+class Tabular(_Retrained):
     """Tabular SFs (module docstring; `tabular`)."""
 
     def __init__(self, config, settings, build):
@@ -145,15 +177,10 @@ class Tabular:
         self.count = 0  # slots trained
         self.pending = []  # recorded iterations not yet retrained (a resume)
 
-    def train(self, k: int, folder: str, ws: np.ndarray, seeds, progress: bool) -> None:
+    def train(self, k: int, folder: str, ws: np.ndarray, seeds, progress: bool) -> dict:
         self._catch_up()
-        self._train(k, ws, sources(seeds, ws, self.build.reuse, k), ~seeds.done)
-
-    def absorb(self, k: int, folder: str, record: dict, seeds) -> None:
-        if self.count <= k:  # recorded by an earlier process: retrained when first needed
-            ws = np.asarray(record["w"])
-            source = sources(seeds, ws, self.build.reuse, k)
-            self.pending.append((k, ws, source, ~seeds.done, folder, np.asarray(record["v"])))
+        self._train(k, ws, self._inputs(seeds, ws, k), ~seeds.done)
+        return {}
 
     def value_vectors(self, tasks, key, num_episodes: int) -> np.ndarray:
         self._catch_up()
@@ -171,21 +198,75 @@ class Tabular:
         horizon = self.settings.env.episode_length
         return tabular.gpi_value_vectors(self.state, self.count, tasks, self.table, gamma, horizon)
 
+    def _inputs(self, seeds, ws, k: int) -> np.ndarray:
+        return sources(seeds, ws, self.build.reuse, k)
+
     def _train(self, k: int, ws, source, active) -> None:
         self.state = tabular.train(self.state, k, ws, source, active, self.table, self.learner)
         jax.block_until_ready(self.state.psi)  # the iteration's train_seconds are its own
         self.count = k + 1
 
-    def _catch_up(self) -> None:
-        """Retrains the recorded iterations, each checked against its record: the value
-        vector of GPI under every seed's own w is what that iteration recorded."""
-        while self.pending:
-            k, ws, source, active, folder, recorded = self.pending.pop(0)
-            self._train(k, ws, source, active)
-            v = self._values(np.asarray(ws)[:, None], self.settings.discount)[:, 0]
-            if not np.allclose(v[active], recorded[active], rtol=0, atol=1e-5):
-                raise RuntimeError(
-                    f"{folder}: retraining iteration {k} on resume gave value vectors "
-                    f"{v.tolist()}, not the recorded {recorded.tolist()}: the config, the "
-                    "seed or the device count changed; resume with --restart"
-                )
+    def _check(self, ws, active, record: dict):
+        """The value vector of GPI under every seed's own w, and what was recorded."""
+        v = self._values(np.asarray(ws)[:, None], self.settings.discount)[:, 0]
+        return v, np.asarray(record["v"])
+
+
+class Conditioned(_Retrained):
+    """One w-conditioned SF network per seed, learned across the build (`conditioned`);
+    GPI evaluated by episodes, as the network learner's. The buffers are not written
+    (Minecart's 200,000 transitions per seed): a resume retrains the recorded iterations
+    and checks each seed's parameters (`conditioned.fingerprint`) against the record;
+    the networks are saved as DIR/library, one "usfa" member whose GPI runs over M."""
+
+    def __init__(self, config, settings, build):
+        self.settings, self.build = settings, build
+        self.learner = build.usfa
+        key = jax.random.fold_in(jax.random.key(settings.seed), 8)
+        self.state = conditioned.init(
+            settings.env,
+            settings.env.default_params(),
+            self.learner,
+            settings.num_seeds,
+            build.max_policies,
+            key,
+        )
+        self.count = 0
+        self.pending = []
+
+    def train(self, k: int, folder: str, ws: np.ndarray, seeds, progress: bool) -> dict:
+        self._catch_up()
+        self._train(k, ws, None, ~seeds.done)
+        return {"fingerprint": conditioned.fingerprint(self.state)}
+
+    def value_vectors(self, tasks, key, num_episodes: int) -> np.ndarray:
+        self._catch_up()
+        return library.value_vectors(
+            self._library(), tasks, key, num_episodes, self.settings.discount
+        )
+
+    def test_returns(self, tasks, key, num_episodes: int, discount: float) -> np.ndarray:
+        self._catch_up()
+        returns = library.evaluate(self._library(), tasks, key, num_episodes, discount=discount)
+        return returns.mean(axis=2)
+
+    def save(self, workdir: str) -> None:
+        self._catch_up()
+        if self.count:
+            library.save(os.path.join(workdir, "library"), self._library())
+
+    def _library(self) -> library.Library:
+        s = self.settings
+        member = conditioned.member(self.state, self.count, self.learner, s.env.num_actions)
+        return library.create(member, s.eval_env, "phi", s.env_name, s.env_kwargs)
+
+    def _train(self, k: int, ws, inputs, active) -> None:
+        env = self.settings.env
+        self.state = conditioned.train(
+            self.state, k, ws, active, env, env.default_params(), self.learner
+        )
+        jax.block_until_ready(self.state.params)
+        self.count = k + 1
+
+    def _check(self, ws, active, record: dict):
+        return np.asarray(conditioned.fingerprint(self.state)), np.asarray(record["fingerprint"])
