@@ -3,4 +3,7 @@
 import runpy
 
 if __name__ == "__main__":
+    from sfagents.launch import stop_at_start
+
+    stop_at_start()  # a signal during the imports: one line, not a traceback
     runpy.run_module("sfagents.launch.main", run_name="__main__", alter_sys=True)

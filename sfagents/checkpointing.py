@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 
 import jax
 import numpy as np
@@ -91,6 +92,38 @@ def _abstract(like: PyTree, old: bool) -> dict:
     return jax.tree.map(spec, to_saveable(like))
 
 
+def brief(error: BaseException, limit: int = 300) -> str:
+    """`error`'s first line without the TensorStore spec and details orbax appends (a
+    thousand characters of JSON), at most `limit` characters."""
+    lines = str(error).strip().splitlines()
+    text = re.sub(r" ?\[tensorstore_spec=.*", "", lines[0] if lines else "")
+    text = re.sub(r" ?See full TensorStore details:.*", "", text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _os_error(error: Exception, directory: str) -> Exception:
+    """`error` as the OSError it wraps (orbax and TensorStore report a full disk or a
+    read-only directory as ValueError(... [os_error_code='28'])); else `error` itself."""
+    if isinstance(error, OSError):
+        return error
+    found = re.search(r"os_error_code='(\d+)'", str(error))
+    if found is None:
+        return error
+    code = int(found.group(1))
+    return OSError(code, os.strerror(code), directory)
+
+
+class _OrbaxThreadErrors(logging.Filter):
+    """Drops the errors orbax's writer threads log before the same error reaches `save`,
+    which raises it once."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (record.levelno >= logging.ERROR and f"{os.sep}orbax{os.sep}" in record.pathname)
+
+
+logging.getLogger("absl").addFilter(_OrbaxThreadErrors())
+
+
 class Checkpointer:
     """Orbax `CheckpointManager` over `directory`, keeping the last `keep` steps."""
 
@@ -107,10 +140,13 @@ class Checkpointer:
         A step already on disk is replaced: after a fall-back from a corrupt
         newest checkpoint, training reaches that step again and rewrites it.
         """
-        if step in self.steps():
-            self._manager.delete(step)
-        self._manager.save(step, args=ocp.args.StandardSave(to_saveable(state)), force=True)
-        self._manager.wait_until_finished()
+        try:
+            if step in self.steps():
+                self._manager.delete(step)
+            self._manager.save(step, args=ocp.args.StandardSave(to_saveable(state)), force=True)
+            self._manager.wait_until_finished()
+        except Exception as error:  # noqa: BLE001 - orbax wraps the filesystem's error
+            raise _os_error(error, self.directory) from None
 
     def steps(self) -> list[int]:
         self._manager.reload()
@@ -132,7 +168,7 @@ class Checkpointer:
                     step,
                     self.directory,
                     type(error).__name__,
-                    str(error).splitlines()[0] if str(error) else "",
+                    brief(error),
                 )
         return None
 

@@ -40,6 +40,15 @@ def get_float(c, field, low=None, high=None, low_open=False) -> float:
     return float(value)
 
 
+def finite(vectors) -> bool:
+    """Whether every entry of nested tuples/lists of numbers (task vectors) is a finite int
+    or float (not a bool)."""
+    if isinstance(vectors, tuple | list):
+        return all(finite(v) for v in vectors)
+    number = isinstance(vectors, int | float) and not isinstance(vectors, bool)
+    return number and math.isfinite(vectors)
+
+
 def get(c, field):
     node = c
     for part in field.split("."):

@@ -160,6 +160,17 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
             learner.replay_capacity % batch == 0,
             f"0 or a multiple of actor.num_envs * learner.unroll_length = {batch}",
         )
+    trained = learner.replay_batch_size if learner.replay_capacity else batch
+    what = (
+        "learner.replay_batch_size" if learner.replay_capacity else "actor.num_envs * "
+        "learner.unroll_length"
+    )
+    check(
+        "learner.data_parallel",
+        learner.data_parallel,
+        learner.data_parallel >= 1 and trained % learner.data_parallel == 0,
+        f"a divisor of the batch each update splits over it, {what} = {trained}",
+    )
     discount = get_float(c, "learner.discount", 0.0, 1.0)
     num_episodes = get_int(c, "train.num_episodes", 1)
     every = get_int(c, "train.eval_every_episodes", 1)
@@ -210,11 +221,22 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
 
 
 def _tensorboard(c) -> bool:
-    """`train.tensorboard`, refused in one line where tensorboardX is not installed."""
+    """`train.tensorboard`, refused in one line where tensorboardX is not installed or does
+    not import (checked before anything is written)."""
     on = bool(c.train.tensorboard)
     if on and importlib.util.find_spec("tensorboardX") is None:
         raise ConfigError(
             "config.train.tensorboard=True needs tensorboardX: "
             "pip install 'sfagents[tensorboard]' (or tensorboardX)"
         )
+    if on:
+        try:
+            import tensorboardX  # noqa: F401
+        except Exception as error:  # noqa: BLE001 - any failure of a broken install
+            text = " ".join(str(error).split())[:200]
+            raise ConfigError(
+                f"config.train.tensorboard=True: tensorboardX is installed but does not "
+                f"import ({type(error).__name__}: {text}); reinstall it "
+                "(pip install --force-reinstall tensorboardX) or set it False"
+            ) from None
     return on

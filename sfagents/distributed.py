@@ -10,7 +10,8 @@ come from, first found wins:
      cluster detection picks the first node of the job step.
 
 One process (none of these, or N = 1) starts nothing. On CPU the processes'
-collectives go over gloo (TCP).
+collectives go over gloo (TCP). Processes that do not all join within the timeout end
+with one line and exit status `EXIT_PEER_LOST`.
 
 Faults: each process writes a heartbeat counter to the coordinator's key-value
 store every `timeout / 10` seconds and reads its peers'. A peer whose counter
@@ -96,6 +97,13 @@ def resolve(
             "--coordinator_address is required with --num_processes > 1: allowed host:port "
             "of process 0 (or SFAGENTS_COORDINATOR, JAX_COORDINATOR_ADDRESS)"
         )
+    if coordinator:
+        host, _, port = coordinator.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise DistributedError(
+                f"--coordinator_address={coordinator!r} is invalid: allowed host:port of "
+                "process 0, the port an int 1..65535"
+            )
     return Cluster(coordinator, n, i)
 
 
@@ -107,13 +115,22 @@ def initialize(cluster: Cluster, timeout: float) -> Watchdog:
     auto = cluster.coordinator is None
     # By default JAX's client aborts with a stack trace on the service's fatal errors; with
     # this handler the process prints one line and exits EXIT_PEER_LOST.
-    with jax_private.fatal_errors_to(_service_error):
-        jax.distributed.initialize(
-            coordinator_address=cluster.coordinator,
-            num_processes=None if auto else cluster.num_processes,
-            process_id=None if auto else cluster.process_id,
-            heartbeat_timeout_seconds=int(timeout) + 30,
-            shutdown_timeout_seconds=max(int(timeout), 1),
+    try:
+        with jax_private.fatal_errors_to(_service_error):
+            jax.distributed.initialize(
+                coordinator_address=cluster.coordinator,
+                num_processes=None if auto else cluster.num_processes,
+                process_id=None if auto else cluster.process_id,
+                initialization_timeout=max(int(timeout), 1),
+                heartbeat_timeout_seconds=int(timeout) + 30,
+                shutdown_timeout_seconds=max(int(timeout), 1),
+            )
+    except Exception as error:  # noqa: BLE001 - JAX raises what its C++ client threw
+        text = " ".join(str(error).split())[:200]
+        lost(
+            f"process {cluster.process_id}: the {cluster.num_processes} processes did not "
+            f"all join within --peer_timeout={timeout:g} s ({type(error).__name__}: {text}); "
+            "start the same command on every process, each with its own --process_id"
         )
     client = jax_private.distributed_client()
     watchdog = Watchdog(client, jax.process_index(), jax.process_count(), timeout)

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from sfagents import actor, cgpi, envs, gpi, networks
+from sfagents import actor, cgpi, checkpointing, envs, gpi, networks
 from sfagents.envs.base import Environment, EnvParams
 
 VERSION = 2
@@ -585,9 +585,8 @@ def load(path: str) -> Library:
     except LibraryError:
         raise
     except Exception as error:  # noqa: BLE001 - any failure to read means a corrupt library
-        first = str(error).strip().splitlines()
         raise LibraryError(
-            f"library {path!r} is corrupt: {type(error).__name__}: {first[0] if first else ''}"
+            f"library {path!r} is corrupt: {type(error).__name__}: {checkpointing.brief(error)}"
         ) from None
     return Library(
         members=tuple(members),

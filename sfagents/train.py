@@ -8,6 +8,7 @@ run repeats an uninterrupted one exactly.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -37,6 +38,20 @@ class Stop(Exception):
     def __init__(self, signum: int):
         super().__init__(f"stopped by signal {signum}")
         self.signum = signum
+
+
+@contextlib.contextmanager
+def deferred_signals():
+    """SIGINT and SIGTERM only recorded while inside: yields the list they are appended to,
+    which the caller checks where stopping loses nothing (the old handlers come back on
+    exit)."""
+    stop: list[int] = []
+    handlers = {sig: signal.signal(sig, lambda n, _f: stop.append(n)) for sig in _STOP_SIGNALS}
+    try:
+        yield stop
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
 
 
 class Output(NamedTuple):
@@ -91,44 +106,41 @@ def run_outputs(
     elapsed0 = elapsed[0]
     boards = _tensorboards(outputs) if writer else {}
 
-    stop: list[int] = []
-    handlers = {sig: signal.signal(sig, lambda n, _f: stop.append(n)) for sig in _STOP_SIGNALS}
-    bar = tqdm.tqdm(
-        total=s.total_transitions * trainer.num_slots,
-        initial=done_evals * s.transitions_per_eval * trainer.num_slots,
-        unit="tr",
-        unit_scale=True,
-        disable=not (progress and writer),
-        desc="transitions (all seeds)",
-    )
-    try:
-        for evals in range(done_evals + 1, s.num_evals + 1):
-            state, row = trainer.chunk(state)
-            row = parallel.to_host(row)
-            shared = {
-                "transitions": evals * s.transitions_per_eval,
-                "episodes": evals * s.eval_every_episodes,
-                "elapsed_s": elapsed0 + time.time() - start,
-            }
-            for i, out in enumerate(outputs if writer else ()):
-                own = {k: v[out.slots].tolist() for k, v in row.items()}
-                metrics.append_row(os.path.join(out.workdir, "metrics.jsonl"), {**own, **shared})
-                if i in boards:
-                    boards[i].write({**own, **shared})
-            bar.set_postfix_str(f"eval return {np.mean(row['eval_return']):.3g}", refresh=False)
-            bar.update(s.transitions_per_eval * trainer.num_slots)
-            stopping = parallel.any_process(bool(stop))  # processes stop at the same chunk
-            if evals % s.checkpoint_every_evals == 0 or evals == s.num_evals or stopping:
-                ckpt.save(evals, state)
-            if stopping:
-                raise Stop(stop[0] if stop else int(signal.SIGTERM))
-    finally:
-        bar.close()
-        for board in boards.values():
-            board.close()
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
-        ckpt.close()
+    with deferred_signals() as stop:
+        bar = tqdm.tqdm(
+            total=s.total_transitions * trainer.num_slots,
+            initial=done_evals * s.transitions_per_eval * trainer.num_slots,
+            unit="tr",
+            unit_scale=True,
+            disable=not (progress and writer),
+            desc="transitions (all seeds)",
+        )
+        try:
+            for evals in range(done_evals + 1, s.num_evals + 1):
+                state, row = trainer.chunk(state)
+                row = parallel.to_host(row)
+                shared = {
+                    "transitions": evals * s.transitions_per_eval,
+                    "episodes": evals * s.eval_every_episodes,
+                    "elapsed_s": elapsed0 + time.time() - start,
+                }
+                for i, out in enumerate(outputs if writer else ()):
+                    own = {**{k: v[out.slots].tolist() for k, v in row.items()}, **shared}
+                    metrics.append_row(os.path.join(out.workdir, "metrics.jsonl"), own)
+                    if i in boards:
+                        boards[i].write(own)
+                bar.set_postfix_str(f"eval return {np.mean(row['eval_return']):.3g}", refresh=False)
+                bar.update(s.transitions_per_eval * trainer.num_slots)
+                stopping = parallel.any_process(bool(stop))  # processes stop at the same chunk
+                if evals % s.checkpoint_every_evals == 0 or evals == s.num_evals or stopping:
+                    ckpt.save(evals, state)
+                if stopping:
+                    raise Stop(stop[0] if stop else int(signal.SIGTERM))
+        finally:
+            bar.close()
+            for board in boards.values():
+                board.close()
+            ckpt.close()
     final_returns = (  # per slot
         trainer.final_evaluation(state).mean(axis=-1) if s.final_eval_episodes > 0 else None
     )

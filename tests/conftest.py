@@ -38,6 +38,7 @@ runtime.enable()
 _LONGEST_FIRST = [
     "test_launch.py",
     "test_reproduce.py",
+    "test_faults.py",
     "test_train.py",
     "test_learning.py",
     "test_distributed.py",

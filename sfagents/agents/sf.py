@@ -19,7 +19,7 @@ import numpy as np
 
 from sfagents import feature_learning, gpi, learner, library, networks, successor_features
 from sfagents.agents.dqn import discounts, epsilon_greedy
-from sfagents.checks import check
+from sfagents.checks import check, finite
 from sfagents.types import Agent, Inputs, PyTree, Transition
 
 
@@ -46,8 +46,9 @@ def validate(c, env) -> Options:
     check(
         "sf.policies",
         policies,
-        ok and dim > 0 and all(len(w) == dim for s in sets for w in s),
-        "a non-empty tuple of task vectors of one length (or one such tuple per seed, "
+        ok and dim > 0 and all(len(w) == dim for s in sets for w in s) and finite(policies),
+        "a non-empty tuple of task vectors of finite numbers, of one length (or one such "
+        "tuple per seed, "
         f"num_seeds={c.num_seeds}): the environment's num_features={env.num_features} for "
         "the true phi, the learned dimension with sf.features",
     )

@@ -28,7 +28,7 @@ import numpy as np
 
 from sfagents import gpi, learner, library, networks, successor_features
 from sfagents.agents.dqn import discounts, epsilon_greedy
-from sfagents.checks import check, get_float, get_int
+from sfagents.checks import check, finite, get_float, get_int
 from sfagents.types import Agent, Inputs, PyTree, Transition
 
 
@@ -53,8 +53,9 @@ def validate(c, env) -> Options:
     check(
         "usfa.tasks",
         tasks,
-        ok,
-        f"a non-empty tuple of task vectors, each of the environment's num_features="
+        ok and finite(tasks),
+        f"a non-empty tuple of task vectors of finite numbers, each of the environment's "
+        "num_features="
         f"{env.num_features}",
     )
     candidates = c.usfa.candidates

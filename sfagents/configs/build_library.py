@@ -17,8 +17,10 @@ the maximum utility loss and the test tasks' return against the exact optima.
                      tasks as a fraction of their exact optima.
   deep_sea_treasure  gamma 0.99 and the reference point (0, -25) of morl-baselines'
                      example; the learned front against the exact convex coverage set.
-  minecart           gamma 0.98 and the reference point (0, 0, -200) of morl-baselines'
-                     example.
+  minecart           gamma 0.98, the reference point (0, 0, -200) and the budget of
+                     morl-baselines' GPI-PD example (15 policies of 10,000 steps, every
+                     one asked: build.min_policies), GPI-LS's learner (learner=usfa); the
+                     test tasks SFOLS's Four-Room set, per-task returns (no exact optimum).
   scavenger          Fig. 6's protocol: GPI's undiscounted return on the 19 test tasks;
                      linear support on the three quadrants of their circle (`build.faces`),
                      each policy 10,000 episodes, as Fig. 6A's sets spend per policy.
@@ -43,9 +45,11 @@ SETTINGS = {
         gamma=0.99, ref_point=(0.0, -25.0), test_tasks=DST_TASKS, episodes=200, max_policies=12,
         value_episodes=1, exact_ccs=True, tabular_episodes=200, tabular_policies=24,
     ),
+    # morl-baselines' GPI-PD example: 15 iterations of 10,000 steps, GPI-LS's learner
     "minecart": dict(
-        gamma=0.98, ref_point=(0.0, 0.0, -200.0), test_tasks=(), episodes=100, max_policies=8,
-        value_episodes=5, exact_ccs=False, eval_divisions=5,
+        gamma=0.98, ref_point=(0.0, 0.0, -200.0), test_tasks=mo_env.sfols_test_tasks(),
+        episodes=10, max_policies=15, min_policies=15, value_episodes=5, exact_ccs=False,
+        eval_divisions=5, learner="usfa", usfa=dict(updates=4),
     ),
 }  # fmt: skip
 # Scavenger under Fig. 6's protocol: the 19 test tasks, undiscounted 50-step returns, each
@@ -86,6 +90,26 @@ def _scavenger(c, pairs):
     return c
 
 
+def read_weights(path: str) -> tuple:
+    """The task vectors of a JSON file (a list of lists of numbers); ValueError in one line,
+    naming `weights=`, for a missing, unreadable or malformed file."""
+    where = f"build_library argument weights={path!r} is invalid"
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except OSError as error:
+        raise ValueError(f"{where}: {error.strerror}") from None
+    except ValueError as error:  # json.JSONDecodeError, UnicodeDecodeError
+        raise ValueError(f"{where}: not JSON ({error})") from None
+    rows = data if isinstance(data, list) and data else None
+    ok = rows is not None and all(
+        isinstance(w, list) and w and all(isinstance(x, int | float) for x in w) for w in rows
+    )
+    if not ok:
+        raise ValueError(f"{where}: allowed a JSON list of task vectors (lists of numbers)")
+    return tuple(tuple(float(x) for x in w) for w in rows)
+
+
 def get_config(arg: str | None = None):
     c, pairs = base.make(arg, "build_library", allowed=("env", "method", "weights", "learner"))
     env = pairs.get("env", "deep_sea_treasure")
@@ -115,7 +139,9 @@ def get_config(arg: str | None = None):
     c.checkpoint.every_evals = 1
     c.build.method = pairs.get("method", "sfols")
     c.build.max_policies = s["max_policies"]
-    c.build.learner = pairs.get("learner", "auto")
+    c.build.learner = pairs.get("learner", s.get("learner", "auto"))
+    c.build.min_policies = s.get("min_policies", 0)
+    c.build.usfa.update(s.get("usfa", {}))
     if "tabular_episodes" in s and c.build.learner != "network":  # the tabular learner's budget
         c.train.num_episodes = c.train.eval_every_episodes = s["tabular_episodes"]
         c.build.max_policies = s["tabular_policies"]
@@ -125,8 +151,7 @@ def get_config(arg: str | None = None):
     c.build.exact_ccs = s["exact_ccs"]
     c.build.eval_divisions = s.get("eval_divisions", 10)
     if "weights" in pairs:  # a JSON list of evaluation weights, e.g. another tool's
-        with open(pairs["weights"]) as f:
-            c.build.eval_weights = tuple(tuple(float(x) for x in w) for w in json.load(f))
+        c.build.eval_weights = read_weights(pairs["weights"])
     if "quick" in (arg or "").split(","):
         c.train.num_episodes = c.train.eval_every_episodes = 40
         c.build.max_policies = 4

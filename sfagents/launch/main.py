@@ -23,14 +23,17 @@ turn the cache off).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
 
 from absl import app, flags, logging
 from ml_collections import config_flags
 
 from sfagents import configs, runtime
+from sfagents.launch import stop_at_start
 from sfagents.launch.jobs import JOBS, Job, fail
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "Experiment config file[:arg].")
@@ -40,6 +43,37 @@ flags.DEFINE_integer(
     "cpu_devices", None, "CPU devices for JAX (default: one per core).", lower_bound=1
 )
 _PROGRESS = flags.DEFINE_bool("progress", True, "Show a progress bar.")
+
+
+def _orbax_aftermath(error: BaseException | None, obj=None) -> bool:
+    """Whether an error reported outside the job is the aftermath of a failed checkpoint
+    read or write that the job itself reports in one line: TensorStore's threads calling
+    back into an asyncio loop orbax has closed ("Event loop is closed"), and orbax's
+    coroutines that never ran to the end."""
+    if isinstance(error, RuntimeError) and str(error) == "Event loop is closed":
+        return True
+    code = getattr(obj, "cr_code", None)
+    return code is not None and f"{os.sep}orbax{os.sep}" in code.co_filename
+
+
+def _quiet_excepthook(hook):
+    def excepthook(kind, error, tb):
+        if not _orbax_aftermath(error):
+            hook(kind, error, tb)
+
+    return excepthook
+
+
+def _quiet_unraisablehook(hook):
+    def unraisablehook(unraisable):
+        if not _orbax_aftermath(unraisable.exc_value, unraisable.object):
+            hook(unraisable)
+
+    return unraisablehook
+
+
+sys.excepthook = _quiet_excepthook(sys.excepthook)
+sys.unraisablehook = _quiet_unraisablehook(sys.unraisablehook)
 
 
 def parse_flags(argv: list[str]) -> list[str]:
@@ -127,6 +161,55 @@ def refuse_changed(workdir: str, data: dict, discard: str = "it") -> None:
         )
 
 
+class _Signalled(Exception):
+    def __init__(self, signum: int):
+        super().__init__(f"signal {signum}")
+        self.signum = signum
+
+
+def _raise_signalled(signum, _frame):
+    raise _Signalled(signum)
+
+
+@contextlib.contextmanager
+def raising_signals():
+    """While a job runs, SIGINT and SIGTERM raise (KeyboardInterrupt, `_Signalled`), to be
+    caught by `signal_of`; outside, the launcher's start-up handlers end the process at
+    once (`stop_at_start`). Jobs that write as they go defer signals to safe points
+    themselves (`train.deferred_signals`)."""
+    handlers = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: _raise_signalled}
+    previous = {}
+    for sig, handler in handlers.items():
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            previous[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def signal_of(error: BaseException) -> int | None:
+    """The signal that `error` comes from, looking through the exceptions it was raised
+    from or during (a library may wrap the one a handler raised); None if none."""
+    from sfagents import train
+
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        if isinstance(error, KeyboardInterrupt):
+            return int(signal.SIGINT)
+        if isinstance(error, _Signalled | train.Stop):
+            return error.signum
+        error = error.__cause__ or error.__context__
+    return None
+
+
+def _stopped(signum: int) -> int:
+    print(f"stopped by signal {signum}; rerun the same command to resume", file=sys.stderr)
+    return 128 + signum
+
+
 def main(argv):
     """Every kind of job: its checks, then one config diff, finished-run and --restart rule."""
     del argv
@@ -173,14 +256,37 @@ def lock_path(workdir: str) -> str:
     return os.path.join(os.path.dirname(workdir), f".{os.path.basename(workdir)}.lock")
 
 
+def check_workdir(workdir: str) -> None:
+    """Exits 2 with one line if `workdir` cannot be a run directory: it is a file, it lies
+    under a file, or the directory it would be made in cannot be written (permission, a
+    read-only filesystem). Nothing is created."""
+    if os.path.exists(workdir) and not os.path.isdir(workdir):
+        fail(f"--workdir={workdir} is a file: allowed a directory (new, or a run's)")
+    here = os.path.abspath(workdir)
+    while not os.path.exists(here):
+        here = os.path.dirname(here)
+    if not os.path.isdir(here):
+        fail(f"--workdir={workdir} lies under {here}, which is a file: allowed a directory")
+    if not os.access(here, os.W_OK | os.X_OK):
+        fail(
+            f"--workdir={workdir}: {here} cannot be written (permission denied or a "
+            "read-only filesystem)"
+        )
+
+
 def hold_lock(workdir: str) -> None:
-    """Exits 2 with one line if another process holds the run directory; else holds it
-    until this process exits (two launches on one directory would interleave its files)."""
+    """Exits 2 with one line if another process holds the run directory (or it cannot be
+    one, `check_workdir`); else holds it until this process exits (two launches on one
+    directory would interleave its files)."""
     import fcntl
 
+    check_workdir(workdir)
     path = lock_path(workdir)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    except OSError as error:
+        fail(f"--workdir={workdir}: {error.strerror} ({path})")
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -194,12 +300,23 @@ def run_job(job: Job, config, workdir: str, checked) -> int:
     from sfagents import train
 
     try:
-        results = job.run(config, workdir, checked, _PROGRESS.value)
+        with raising_signals():
+            results = job.run(config, workdir, checked, _PROGRESS.value)
     except train.RunError as error:
         fail(str(error))
-    except train.Stop as stop:
-        print(f"stopped by signal {stop.signum}; rerun the same command to resume", file=sys.stderr)
-        return 128 + stop.signum
+    except OSError as error:  # a full disk, a directory made read-only under the run
+        where = f" ({error.filename})" if error.filename else ""
+        print(
+            f"error: {workdir}: {error.strerror or error}{where}; what was written before "
+            "is kept: mend it and rerun the same command to resume",
+            file=sys.stderr,
+        )
+        return 1
+    except BaseException as error:  # noqa: BLE001 - a signal, perhaps wrapped by a library
+        signum = signal_of(error)
+        if signum is None:
+            raise
+        return _stopped(signum)
     print(job.report(results, workdir))
     return 0
 
@@ -209,6 +326,7 @@ _ONLY_JOB = None  # the one kind of job a command runs (None: any)
 
 def entry() -> None:
     """`sfagents-train`: any job (pyproject.toml's [project.scripts])."""
+    stop_at_start()
     app.run(main, flags_parser=parse_flags)
 
 

@@ -10,7 +10,10 @@ epsilon train together as one program over every device (see
 `sfagents.sweep`); DIR/summary.{json,md,png} hold the final results. Rerunning
 the command resumes; a finished sweep prints its summary. Bad axes, an
 unknown field or a bad value: one line, exit 2, nothing written. A member
-whose DIR/<member>/config.json differs is refused unless --restart.
+whose DIR/<member>/config.json differs is refused unless --restart. The sweep
+holds the run-directory lock of DIR and of every DIR/<member>/ (process 0, which
+writes): a second sweep, a --restart or a run on any of them beside it is
+refused (exit 2) before it touches anything.
 
 Across processes (and machines), run the same command in each with
 `--coordinator_address=HOST:PORT --num_processes=N --process_id=I` (or the
@@ -67,6 +70,10 @@ def main(argv):
                 f"config.learner.data_parallel={m.settings.learner.data_parallel!r} is "
                 f"invalid for a sweep (member {m.name}): allowed 1"
             )
+    writer = cluster is None or cluster.process_id == 0
+    if writer:  # the sweep's directory and every member's, as `launch.main` holds a run's
+        for path in [workdir, *(os.path.join(workdir, m.name) for m in members)]:
+            launch_main.hold_lock(path)
     watchdog = distributed.initialize(cluster, _PEER_TIMEOUT.value) if cluster else None
     try:
         for group in sweep.groups(members):  # e.g. omega loads its SF library here
@@ -76,7 +83,6 @@ def main(argv):
     if not launch_main._RESTART.value:
         for m in members:
             refuse_changed(os.path.join(workdir, m.name), resolved(m.config), "the sweep")
-    writer = cluster is None or cluster.process_id == 0
     if launch_main._RESTART.value and writer:
         clear(workdir, members)
     if watchdog:  # nobody reads the directory before process 0 has cleared and written it
@@ -123,15 +129,15 @@ def run(workdir: str, members, groups, writer: bool) -> int:
                 file=sys.stderr,
             )
         try:
-            sweep_run.run_group(workdir, group, progress=launch_main._PROGRESS.value and writer)
+            with launch_main.raising_signals():
+                sweep_run.run_group(workdir, group, progress=launch_main._PROGRESS.value and writer)
         except train.RunError as error:
             fail(str(error))
-        except train.Stop as stop:
-            print(
-                f"stopped by signal {stop.signum}; rerun the same command to resume",
-                file=sys.stderr,
-            )
-            return 128 + stop.signum
+        except BaseException as error:  # noqa: BLE001 - a signal, perhaps wrapped by a library
+            signum = launch_main.signal_of(error)
+            if signum is None:
+                raise
+            return launch_main._stopped(signum)
     if writer:
         rows = sweep_run.summarize(workdir, members)
         print(sweep_run.table_markdown(rows), end="")
@@ -141,6 +147,7 @@ def run(workdir: str, members, groups, writer: bool) -> int:
 
 def entry() -> None:
     """The installed command (pyproject.toml's [project.scripts])."""
+    launch_main.stop_at_start()
     app.run(main, flags_parser=launch_main.parse_flags)
 
 

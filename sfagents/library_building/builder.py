@@ -39,7 +39,7 @@ import jax
 import numpy as np
 
 from sfagents import config as config_lib
-from sfagents import metrics, morl_metrics
+from sfagents import metrics, morl_metrics, train
 from sfagents.checks import check, get_float, get_int
 from sfagents.envs import exact
 from sfagents.library_building import conditioned, linear_support, methods, oracles, tabular
@@ -224,32 +224,41 @@ def run(config, workdir: str, checked, progress: bool = True) -> dict:
     learners = {"tabular": oracles.Tabular, "usfa": oracles.Conditioned}
     learner = learners.get(build.learner, oracles.Network)(config, settings, build)
     records = []
-    for k in range(build.max_policies):
-        folder = os.path.join(workdir, "iterations", str(k))
-        record_path = os.path.join(folder, "record.json")
-        if os.path.exists(record_path):
-            record = _read_record(folder)
-        else:
-            start = time.time()
-            choice = _choose(config, build, seeds, learner, settings, k)
-            if choice is None:
-                break
-            ws, gains = choice
-            os.makedirs(folder, exist_ok=True)
-            trained = learner.train(k, folder, ws, seeds, progress)
-            record = {"iteration": k, "w": ws.tolist(), "priority": gains.tolist(), **trained}
-            record.update(active=(~seeds.done).tolist(), train_seconds=time.time() - start)
-        learner.absorb(k, folder, record, seeds)
-        if "v" not in record:  # a new iteration: scored, then recorded
-            record.update(_score(settings, build, learner, record, optimal, k))
-            record["seconds"] = time.time() - start
-            metrics.write_json(record_path, record)
-        _advance(seeds, record, k)
-        records.append(record)
+    with train.deferred_signals() as stop:  # a signal stops the job where nothing is lost
+        for k in range(build.max_policies):
+            folder = os.path.join(workdir, "iterations", str(k))
+            record_path = os.path.join(folder, "record.json")
+            if os.path.exists(record_path):
+                record = _read_record(folder)
+            else:
+                start = time.time()
+                choice = _choose(config, build, seeds, learner, settings, k)
+                if choice is None:
+                    break
+                ws, gains = choice
+                os.makedirs(folder, exist_ok=True)
+                trained = learner.train(k, folder, ws, seeds, progress)
+                _stop_if(stop)  # iteration k is trained again on the resume
+                record = {"iteration": k, "w": ws.tolist(), "priority": gains.tolist()}
+                record.update(trained, active=(~seeds.done).tolist())
+                record["train_seconds"] = time.time() - start
+            learner.absorb(k, folder, record, seeds)
+            if "v" not in record:  # a new iteration: scored, then recorded
+                record.update(_score(settings, build, learner, record, optimal, k))
+                record["seconds"] = time.time() - start
+                metrics.write_json(record_path, record)
+            _advance(seeds, record, k)
+            records.append(record)
+            _stop_if(stop)
     learner.save(workdir)
     results = _results(settings, build, seeds, records, optimal)
     metrics.write_json(os.path.join(workdir, "results.json"), results)
     return results
+
+
+def _stop_if(stop: list) -> None:
+    if stop:
+        raise train.Stop(stop[0])
 
 
 def _choose(config, build: Build, seeds: Seeds, learner, settings, k: int):
