@@ -1,5 +1,8 @@
 """Issue 36's goals, scored task by task: sfagents' `build_library` beside morl-baselines'
-GPI-LS on Deep Sea Treasure or Four-Room, both judged against the exact optima.
+GPI-LS on Deep Sea Treasure or Four-Room, both judged against the exact optima, or its
+GPI-PD on Minecart, against MO-Gymnasium's approximate CCS (`--ccs`, written by
+bench/morl_baselines/minecart_ccs.py; EUM over the test tasks, both sides run with
+`weights=` the test tasks).
 
   taskset -c 0 .venv/bin/python -m launch.main \
       --config=build_library:env=deep_sea_treasure,method=gpi_ls \
@@ -37,19 +40,32 @@ from sfagents import morl_metrics
 from sfagents.configs import build_library
 from sfagents.envs import exact
 
-_ENV = flags.DEFINE_enum("env", "deep_sea_treasure", ["deep_sea_treasure", "four_room"], "env.")
+_ENV = flags.DEFINE_enum(
+    "env", "deep_sea_treasure", ["deep_sea_treasure", "four_room", "minecart"], "env."
+)
+_CCS = flags.DEFINE_string(
+    "ccs", None, "Minecart: minecart_ccs.py's JSON, MO-Gymnasium's approximate CCS (the optima)."
+)
 _RUNS = flags.DEFINE_list("runs", [], "sfagents build_library run directories.")
 _BASELINE = flags.DEFINE_string("baseline", None, "run_gpi_ls.py's JSON (lattice + tasks).")
 _PNG = flags.DEFINE_string("png", None, "Write the curves here.")
 _WRITE_WEIGHTS = flags.DEFINE_string("write_weights", None, "Write W.json here and stop.")
-_GOAL = {"deep_sea_treasure": 0.99, "four_room": 0.95}
+_GOAL = {"deep_sea_treasure": 0.99, "four_room": 0.95, "minecart": 1.0}
 
 
 def setting():
+    """The EUM weights, the test tasks and their optima. Minecart's EUM is over its test
+    tasks (run both sides with weights=W.json) and its optima are MO-Gymnasium's
+    approximate CCS's (`--ccs`): max_{v in CCS} w . v."""
     c = build_library.get_config(f"env={_ENV.value}")
     env, _ = config_lib.environment(c)
-    lattice = morl_metrics.simplex_lattice(env.num_features, c.build.eval_divisions)
     tasks = np.asarray(c.build.test_tasks, np.float64)
+    if _ENV.value == "minecart":
+        with open(_CCS.value) as f:
+            ccs = np.asarray(json.load(f)["ccs"], np.float64)
+        optimal = np.max(tasks @ ccs.T, axis=1)
+        return tasks, tasks, optimal, optimal
+    lattice = morl_metrics.simplex_lattice(env.num_features, c.build.eval_divisions)
     optimal = exact.optimal_returns(env, tasks, c.learner.discount)
     lattice_optimal = exact.optimal_returns(env, lattice, c.learner.discount)
     return lattice, tasks, np.asarray(optimal, np.float64), lattice_optimal
@@ -66,19 +82,24 @@ def interval(values) -> tuple[float, float]:
     return float(values.mean()), float(half)
 
 
-def ours(run: str) -> dict:
+def ours(run: str, optimal) -> dict:
     with open(os.path.join(run, "results.json")) as f:
         r = json.load(f)
     points = []
     for k, c in enumerate(r["curves"]):
         with open(os.path.join(run, "iterations", str(k), "record.json")) as f:
             record = json.load(f)
+        if "of_optimal" in record:
+            per_task = record["of_optimal"]
+        else:  # no exact optimum in the job: against `setting`'s
+            per_task = morl_metrics.per_task_scores(record["test_returns"], optimal).mean(1)
         points.append(
             {
                 "env_steps": c["env_steps"]["mean"],
                 "seconds": c["seconds"],
                 "eum": interval(record["eum"]),
-                "per_task": interval(record["of_optimal"]),
+                "per_task": interval(per_task),
+                "returns": np.mean(record["test_returns"], axis=0),
             }
         )
     return {"name": f"sfagents {r['method']}", "points": points, "seeds": r["num_seeds"]}
@@ -93,18 +114,20 @@ def theirs(path: str, lattice, tasks, optimal) -> dict:
     points = []
     for i in range(n):
         rows = [c["points"][i] for c in complete]
-        eum, per_task = [], []
+        eum, per_task, each = [], [], []
         for p in rows:
             front = np.asarray(p["front"], np.float64)
             eum.append(morl_metrics.expected_utility(front[:L], lattice))
-            returns = np.sum(front[L:] * tasks, axis=1)
+            returns = np.sum(front[len(front) - len(tasks) :] * tasks, axis=1)
             per_task.append(morl_metrics.per_task_scores(returns, optimal).mean())
+            each.append(returns)
         points.append(
             {
                 "env_steps": float(np.mean([p["env_steps"] for p in rows])),
                 "seconds": float(sum(p["seconds"] - p.get("eval_seconds", 0.0) for p in rows)),
                 "eum": interval(eum),
                 "per_task": interval(per_task),
+                "returns": np.mean(each, axis=0),
             }
         )
     name = b["implementation"]
@@ -134,7 +157,8 @@ def draw(curves: list[dict], best_eum: float, path: str) -> None:
                     ax.fill_between(xs, ys - hw, ys + hw, alpha=0.2)
             ax.set_xscale("log")
             if key == "eum":
-                ax.axhline(best_eum, color="k", lw=0.8, ls="--", label="exact CCS")
+                label = "MO-Gymnasium's CCS" if _ENV.value == "minecart" else "exact CCS"
+                ax.axhline(best_eum, color="k", lw=0.8, ls="--", label=label)
             else:
                 ax.axhline(_GOAL[_ENV.value], color="k", lw=0.8, ls=":", label="goal")
                 ax.set_ylim(-1.0, 1.05)  # scores below -1 (far below a negative optimum) cut
@@ -153,7 +177,7 @@ def main(argv):
         with open(_WRITE_WEIGHTS.value, "w") as f:
             json.dump(lattice.tolist() + tasks.tolist(), f)
         return
-    curves = [ours(r) for r in _RUNS.value]
+    curves = [ours(r, optimal) for r in _RUNS.value]
     if _BASELINE.value:
         curves.append(theirs(_BASELINE.value, lattice, tasks, optimal))
     best_eum = float(np.mean(lattice_optimal))  # the exact CCS's EUM over the lattice
@@ -189,6 +213,14 @@ def main(argv):
                         f"  {o['name']} reaches that in {hit['seconds']:.1f} s: "
                         f"{best['seconds'] / hit['seconds']:.0f}x less wall-clock"
                     )
+    if len(curves) > 1:  # task by task: how many each side's last library wins
+        a, b = curves[0]["points"][-1]["returns"], curves[-1]["points"][-1]["returns"]
+        higher, lower = int(np.sum(a > b + 1e-6)), int(np.sum(a < b - 1e-6))
+        print(
+            f"{curves[0]['name']} against {curves[-1]['name']}, last points, mean return over "
+            f"the test tasks: {a.mean():.4f} vs {b.mean():.4f}; higher on {higher}, "
+            f"lower on {lower} of {len(a)} tasks"
+        )
     if _PNG.value:
         draw(curves, best_eum, _PNG.value)
 
