@@ -334,3 +334,29 @@ def test_a_corrupt_latest_checkpoint_falls_back_without_tracebacks(tmp_path, uni
     assert comparable(workdir / "results.json") == comparable(
         uninterrupted / "run" / "results.json"
     )
+
+
+@pytest.mark.parametrize("corruption", ["truncated member array data", "member directory deleted"])
+def test_a_corrupt_library_is_one_line(tmp_path, corruption):
+    from test_library import CORRUPTIONS, tiny_library
+
+    from sfagents import library
+
+    root = str(tmp_path / "lib")
+    library.save(root, tiny_library())
+    CORRUPTIONS[corruption](root)
+    (result,) = launch_forked(
+        [
+            (
+                [
+                    "--config=gpi_eval:figure=5a",
+                    f"--config.gpi_eval.libraries=('A={root}',)",
+                    f"--workdir={tmp_path / 'eval'}",
+                    "--progress=false",
+                ],
+                ROOT,
+            )
+        ]
+    )
+    assert result.returncode == 2 and "is corrupt" in one_line(result)
+    assert len(one_line(result)) < 600
