@@ -182,7 +182,12 @@ def main(argv):
         curves.append(theirs(_BASELINE.value, lattice, tasks, optimal))
     best_eum = float(np.mean(lattice_optimal))  # the exact CCS's EUM over the lattice
     goal = _GOAL[_ENV.value]
-    print(f"{_ENV.value}: exact EUM over the lattice {best_eum:.4f}; per-task goal {goal}")
+    where = (
+        "MO-Gymnasium's CCS's EUM over the test tasks"
+        if _ENV.value == "minecart"
+        else ("exact EUM over the lattice")
+    )
+    print(f"{_ENV.value}: {where} {best_eum:.4f}; per-task goal {goal}")
     print("| run | seeds | env steps per seed | seconds | per-task score | EUM | EUM / exact |")
     print("|---|---|---|---|---|---|---|")
     for c in curves:

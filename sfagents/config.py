@@ -93,10 +93,18 @@ def environment(c) -> tuple[Environment, tuple[float, ...]]:
     check(
         "env.name", name, isinstance(name, str) and bool(name), "a built-in name or module:factory"
     )
-    episode_length = get_int(c, "env.episode_length", 1)
+    episode_length = get_int(c, "env.episode_length", 0)
+    own = kwargs.get("episode_length")
+    if episode_length and own is not None and own != episode_length:
+        raise ConfigError(
+            f"config.env.episode_length={episode_length} conflicts with "
+            f"config.env.kwargs.episode_length={own!r}: give the time limit once (0, the "
+            "default, takes the environment's own)"
+        )
     try:
         env = envs.make(name, kwargs, field="config.env")
-        env = env.with_episode_length(episode_length)
+        if episode_length:  # 0: the environment's own time limit
+            env = env.with_episode_length(episode_length)
     except ValueError as error:  # EnvError, or the time limit refused
         raise ConfigError(str(error)) from None
     w = c.env.w
@@ -118,9 +126,10 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
     seed = get_int(c, "seed", 0)
     num_seeds = get_int(c, "num_seeds", 1)
     num_devices = get_int(c, "num_devices", 0)
-    episode_length = get_int(c, "env.episode_length", 1)
     env, w = environment(c)
-    eval_env = env.with_episode_length(get_int(c, "train.eval_episode_length", 1))
+    episode_length = env.episode_length
+    eval_length = get_int(c, "train.eval_episode_length", 0)  # 0: the run's time limit
+    eval_env = env.with_episode_length(eval_length or episode_length)
     torso = c.network.torso
     check("network.torso", torso, torso in networks.TORSOS, f"one of {list(networks.TORSOS)}")
     hidden = tuple(c.network.hidden)
@@ -162,8 +171,9 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
         )
     trained = learner.replay_batch_size if learner.replay_capacity else batch
     what = (
-        "learner.replay_batch_size" if learner.replay_capacity else "actor.num_envs * "
-        "learner.unroll_length"
+        "learner.replay_batch_size"
+        if learner.replay_capacity
+        else "actor.num_envs * learner.unroll_length"
     )
     check(
         "learner.data_parallel",

@@ -33,7 +33,9 @@ def test_a_bad_argument_is_one_line_naming_the_field(name, kwargs, message):
     assert "\n" not in str(raised.value)
 
 
-@pytest.mark.parametrize("name", ["four_room", "deep_sea_treasure", "minecart"])
+@pytest.mark.parametrize(
+    "name", ["four_room", "deep_sea_treasure", "minecart", "resource_gathering"]
+)
 def test_each_builtin_declares_the_protocol(name):
     env = envs.make(name)
     assert all(isinstance(n, int) and n > 0 for n in env.obs_shape)

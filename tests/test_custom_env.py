@@ -41,7 +41,7 @@ def doc_blocks():
 def test_the_custom_environment_walkthrough_runs_as_written(tmp_path):
     files, commands = doc_blocks()
     assert set(files) == {"my_corridor.py", "my_corridor_config.py", "gpi_third_task.py"}
-    assert len(commands) == 3
+    assert len(commands) == 4
     for name, code in files.items():
         (tmp_path / name).write_text(code)
     env = environment()
@@ -66,6 +66,11 @@ def test_the_custom_environment_walkthrough_runs_as_written(tmp_path):
     # GPI over the two policies solves both new tasks: return 2 on each (the doc's claim).
     found = dict(re.findall(r"GPI on w=(\(.*?\)): (-?[\d.]+)", outputs[2]))
     assert found == {"(1.0, 2.0)": "2.00", "(2.0, -1.0)": "2.00"}, outputs[2]
+    # the command line alone: the factory's arguments and its own time limit (12 steps)
+    cli = json.loads((tmp_path / "runs/corridor_cli/results.json").read_text())
+    assert cli["transitions"] == 100 * 12
+    config = json.loads((tmp_path / "runs/corridor_cli/config.json").read_text())
+    assert config["env"]["kwargs"] == {"length": 9} and config["env"]["episode_length"] == 0
 
 
 def _quiet(argv):
@@ -196,3 +201,46 @@ def test_features_are_learned_on_the_walkthrough_corridor(tmp_path):
     )
     with pytest.raises(ValueError, match="reads observations \\[5\\] with 2 actions"):
         feature_learning.load_model(path, namespace["make_env"](length=7))
+
+
+def test_an_environments_own_arguments_and_time_limit_on_the_command_line(tmp_path):
+    """Another env.name starts env.kwargs empty and takes the factory's own arguments; an
+    argument it does not take, or two time limits that disagree, is one line naming it."""
+    from launcher import launch_forked
+
+    base = ["--config=dqn_w3:quick", "--config.env.name=deep_sea_treasure", "--progress=false"]
+    unknown, conflict, built_in = launch_forked(
+        [
+            ([*base, "--config.env.kwargs.num_objects=3", f"--workdir={tmp_path / 'a'}"], ROOT),
+            (
+                [
+                    *base,
+                    "--config.env.kwargs.episode_length=40",
+                    "--config.env.episode_length=30",
+                    f"--workdir={tmp_path / 'b'}",
+                ],
+                ROOT,
+            ),
+            (
+                [
+                    "--config=mo_env:env=deep_sea_treasure",
+                    "--config.env.kwargs.map=bogus",
+                    f"--workdir={tmp_path / 'c'}",
+                ],
+                ROOT,
+            ),
+        ]
+    )
+    assert unknown.returncode == 2
+    assert unknown.stderr.strip() == (
+        "error: --config.env.kwargs.num_objects=3: 'num_objects' is not an argument of "
+        "env.name='deep_sea_treasure': allowed episode_length, map, float_state"
+    )
+    assert conflict.returncode == 2 and "config.env.episode_length=30 conflicts with " in (
+        conflict.stderr
+    )
+    assert "config.env.kwargs.episode_length=40" in conflict.stderr
+    # a built-in's own argument is accepted where the config's kwargs section is empty: its
+    # bad value is the environment's own one-line refusal
+    assert built_in.returncode == 2 and "map" in built_in.stderr and "bogus" in built_in.stderr
+    assert not any((tmp_path / d).exists() for d in "abc")

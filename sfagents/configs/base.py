@@ -33,7 +33,9 @@ def get_config() -> ml_collections.ConfigDict:
     # A built-in (sfagents.envs.BUILTIN) or a user's factory "package.module:make_env",
     # called with env.kwargs (replace the whole kwargs section with another environment's).
     c.env.name = "scavenger"
-    c.env.episode_length = 50  # the time limit: steps per training episode (protocol section 1)
+    # the time limit, steps per training episode (protocol section 1: Scavenger's own 50);
+    # 0: the environment's own
+    c.env.episode_length = 0
     c.env.w = (1.0, -1.0)  # the task vector w in the env's params (w3); (): the env's default
     c.env.kwargs = ml_collections.ConfigDict()
     c.env.kwargs.num_objects = 10  # Scavenger: objects on the grid
@@ -205,7 +207,7 @@ def get_config() -> ml_collections.ConfigDict:
     c.train.num_episodes = 20_000  # training episodes per seed (over all its envs)
     c.train.eval_every_episodes = 200  # training episodes between evaluation points
     c.train.eval_episodes = 10  # greedy evaluation episodes per point and seed
-    c.train.eval_episode_length = 50  # steps of an evaluation episode (protocol section 3)
+    c.train.eval_episode_length = 0  # steps of an evaluation episode; 0: env.episode_length's
     # Greedy episodes per seed scored once at the end; 0: none (results.json's final_eval is
     # null), for runs whose final score nothing reads (a library's training run).
     c.train.final_eval_episodes = 1000

@@ -3,10 +3,10 @@
   python -m launch.main --config=build_library:env=deep_sea_treasure,method=sfols \
       --workdir=runs/build_dst_sfols
 
-env: four_room, deep_sea_treasure, minecart or scavenger; method: sfols, gpi_ls, random or
-extremes; learner: auto (tabular SFs where the environment is tabular, Four-Room and Deep
-Sea Treasure, else SF networks), network, tabular or usfa (one w-conditioned network per
-seed, GPI-LS's learner);
+env: four_room, deep_sea_treasure, minecart, resource_gathering or scavenger; method: sfols,
+gpi_ls, random or extremes; learner: auto (tabular SFs where the environment is tabular,
+Four-Room and Deep Sea Treasure, else SF networks), network, tabular or usfa (one
+w-conditioned network per seed, GPI-LS's learner);
 weights=FILE: the evaluation weights, a JSON list of task vectors (default: the lattice).
 Every iteration trains one new SF policy per seed for the w its method asks (train.* is
 that policy's budget) and scores GPI over the library so far: EUM over the evaluation
@@ -50,6 +50,12 @@ SETTINGS = {
         gamma=0.98, ref_point=(0.0, 0.0, -200.0), test_tasks=mo_env.sfols_test_tasks(),
         episodes=10, max_policies=15, min_policies=15, value_episodes=5, exact_ccs=False,
         eval_divisions=5, learner="usfa", usfa=dict(updates=4),
+    ),
+    # random attacks: not tabular; gamma 0.99, where its front is richest
+    "resource_gathering": dict(
+        gamma=0.99, ref_point=(-1.0, -1.0, -1.0),
+        test_tasks=mo_env.SETTINGS["resource_gathering"]["tasks"], episodes=1000,
+        max_policies=8, value_episodes=20, exact_ccs=False,
     ),
 }  # fmt: skip
 # Scavenger under Fig. 6's protocol: the 19 test tasks, undiscounted 50-step returns, each

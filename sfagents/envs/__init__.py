@@ -13,7 +13,14 @@ import importlib
 import re
 from collections.abc import Callable
 
-from sfagents.envs import deep_sea_treasure, four_room, host, minecart, scavenger
+from sfagents.envs import (
+    deep_sea_treasure,
+    four_room,
+    host,
+    minecart,
+    resource_gathering,
+    scavenger,
+)
 from sfagents.envs.base import Environment, EnvParams, TimeStep, check_w, task_params
 
 __all__ = [
@@ -33,6 +40,7 @@ BUILTIN: dict[str, Callable[..., Environment]] = {
     "four_room": four_room.FourRoom,
     "deep_sea_treasure": deep_sea_treasure.DeepSeaTreasure,
     "minecart": minecart.Minecart,
+    "resource_gathering": resource_gathering.ResourceGathering,
 }
 
 

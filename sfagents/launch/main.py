@@ -78,11 +78,16 @@ sys.unraisablehook = _quiet_unraisablehook(sys.unraisablehook)
 
 def parse_flags(argv: list[str]) -> list[str]:
     """absl parsing, with every flag or config error reduced to one line and exit 2."""
+    argv, env_flags = _env_flags(argv)
+    # config_flags reads its overrides from sys.argv itself
+    sys.argv[:] = [a for a in sys.argv if a not in env_flags]
+    env_flags += [f"{_LIMITS_GIVEN}{a}" for a in argv if a.startswith(_LIMITS)]
     try:
         rest = flags.FLAGS(_config_by_name(argv))
         if _CONFIG.value is None:
             fail("--config is required: an experiment file, e.g. --config=dqn_w3:quick")
         _CONFIG.value.to_dict()  # loads the file and applies --config.* overrides
+        _apply_env_flags(_CONFIG.value, env_flags)
     except SystemExit:
         raise
     except (KeyError, AttributeError) as error:  # an override of a field that does not exist
@@ -93,6 +98,74 @@ def parse_flags(argv: list[str]) -> list[str]:
     # any job code: JAX fixes its device count when it starts its backend.
     runtime.enable(cpu_devices=flags.FLAGS.cpu_devices or os.cpu_count() or 1)
     return rest
+
+
+_ENV_NAME, _ENV_KWARG = "--config.env.name=", "--config.env.kwargs."
+_LIMITS = ("--config.env.episode_length", "--config.train.eval_episode_length")
+_LIMITS_GIVEN = "given:"  # marks a time limit set on the command line
+
+
+def _env_flags(argv: list[str]) -> tuple[list[str], list[str]]:
+    """argv without `--config.env.name=` and `--config.env.kwargs.<name>=` (in the order
+    given), which `_apply_env_flags` applies once the config is loaded: the keyword
+    arguments are the environment's own, not fields the config file declares."""
+    rest, env = [], []
+    for arg in argv:
+        kwarg = arg.startswith(_ENV_KWARG) and "=" in arg
+        (env if arg.startswith(_ENV_NAME) or kwarg else rest).append(arg)
+    return rest, env
+
+
+def _apply_env_flags(config, env_flags: list[str]) -> None:
+    """A new `env.name` starts `env.kwargs` empty and the time limits at 0 (the environment's
+    own arguments and time limit; a limit given on the command line stays); each
+    `--config.env.kwargs.<name>=value` then sets one of its factory's keyword arguments
+    (a Python literal, else the text), refused in one line if the factory has no such
+    argument."""
+    import ast
+    import inspect
+
+    import ml_collections
+
+    from sfagents import envs
+
+    given = [a.removeprefix(_LIMITS_GIVEN) for a in env_flags if a.startswith(_LIMITS_GIVEN)]
+    for arg in env_flags:
+        if arg.startswith(_ENV_NAME):  # another environment: its own arguments and limits
+            config.env.name = arg.removeprefix(_ENV_NAME)
+            with config.unlocked():
+                config.env.kwargs = ml_collections.ConfigDict()
+            if not any(a.startswith(_LIMITS[0]) for a in given):
+                config.env.episode_length = 0
+            if not any(a.startswith(_LIMITS[1]) for a in given):
+                config.train.eval_episode_length = 0
+    for arg in env_flags:
+        if not arg.startswith(_ENV_KWARG):
+            continue
+        key, text = arg.removeprefix(_ENV_KWARG).split("=", 1)
+        try:
+            factory = envs.resolve(config.env.name, "config.env.name")
+        except ValueError as error:
+            fail(str(error))
+        try:
+            parameters = inspect.signature(factory).parameters
+        except (TypeError, ValueError):  # no signature to read: the factory decides
+            parameters = None
+        if parameters is not None and not any(
+            p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()
+        ):
+            names = [n for n, p in parameters.items() if p.kind is not p.VAR_POSITIONAL]
+            if key not in names:
+                fail(
+                    f"{arg}: {key!r} is not an argument of env.name={config.env.name!r}: "
+                    f"allowed {', '.join(names) or 'none'}"
+                )
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            value = text
+        with config.unlocked():
+            config.env.kwargs[key] = value
 
 
 def _config_by_name(argv: list[str]) -> list[str]:
