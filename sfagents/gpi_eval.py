@@ -128,6 +128,7 @@ def evaluate_tasks(
     """
     from sfagents.envs import exact
 
+    given = [[float(x) for x in w] for w in tasks]  # written as given: no float32 rounding
     tasks = np.asarray(tasks, np.float32)
     variants = _variants(libraries, constrained)
     env = variants[0][2].env
@@ -136,7 +137,7 @@ def evaluate_tasks(
         table = exact.tabulate(env)
         optimal = exact.optimal_returns(env, tasks, discount, table)
     results = {
-        "tasks": tasks.tolist(),
+        "tasks": given,
         "discount": discount,
         "num_episodes": num_episodes,
         "optimal": None if optimal is None else optimal.tolist(),

@@ -106,31 +106,41 @@ def _hypervolume(points: np.ndarray, reference: np.ndarray) -> float:
 def convex_coverage_set(values, tolerance: float = 1e-9) -> np.ndarray:
     """The indices (ascending) of the points that are the unique best for some w of the
     simplex: max delta over w >= 0, sum w = 1, of min over the other distinct points u of
-    w . (v - u) is above `tolerance` (a linear program). Of equal points only the first
-    counts; a point that is never strictly best (it ties everywhere it is best, or is
-    dominated) is left out, so no point of the set is redundant."""
-    from scipy.optimize import linprog  # imported here: only this function needs it
-
+    w . (v - u) is above `tolerance` (a linear program, `witness`). Of equal points only
+    the first counts; a point that is never strictly best (it ties everywhere it is best,
+    or is dominated) is left out, so no point of the set is redundant."""
     points = _points(values)
-    d = points.shape[1]
     _, first = np.unique(points, axis=0, return_index=True)
     keep = []
     for i in sorted(first):
         others = np.delete(points, i, axis=0)
-        others = others[np.any(others != points[i], axis=1)]
-        if len(others) == 0:
+        if not np.any(np.any(others != points[i], axis=1)):
             keep.append(i)
             continue
-        # variables (w [D], delta); minimise -delta s.t. w . (u - v) + delta <= 0 for each u
-        result = linprog(
-            c=np.r_[np.zeros(d), -1.0],
-            A_ub=np.c_[others - points[i], np.ones(len(others))],
-            b_ub=np.zeros(len(others)),
-            A_eq=np.r_[np.ones(d), 0.0][None],
-            b_eq=[1.0],
-            bounds=[(0, None)] * d + [(None, None)],
-            method="highs",
-        )
-        if result.status == 0 and -result.fun > tolerance:
+        found = witness(points, i)
+        if found is not None and found[1] > tolerance:
             keep.append(i)
     return np.asarray(keep, np.int64)
+
+
+def witness(values, i: int) -> tuple[np.ndarray, float] | None:
+    """The w of the simplex where point i beats every other distinct point by the most, and
+    that margin: max delta s.t. w . (v_i - u) >= delta for each other u (a linear
+    program); None if the program fails. values [N, D] -> (w [D], delta)."""
+    from scipy.optimize import linprog  # imported here: only this needs it
+
+    points = _points(values)
+    d = points.shape[1]
+    others = np.delete(points, i, axis=0)
+    others = others[np.any(others != points[i], axis=1)]
+    # variables (w [D], delta); minimise -delta s.t. w . (u - v) + delta <= 0 for each u
+    result = linprog(
+        c=np.r_[np.zeros(d), -1.0],
+        A_ub=np.c_[others - points[i], np.ones(len(others))],
+        b_ub=np.zeros(len(others)),
+        A_eq=np.r_[np.ones(d), 0.0][None],
+        b_eq=[1.0],
+        bounds=[(0, None)] * d + [(None, None)],
+        method="highs",
+    )
+    return (result.x[:d], -result.fun) if result.status == 0 else None

@@ -34,7 +34,7 @@ def test_a_bad_argument_is_one_line_naming_the_field(name, kwargs, message):
 
 
 @pytest.mark.parametrize(
-    "name", ["four_room", "deep_sea_treasure", "minecart", "resource_gathering"]
+    "name", ["four_room", "deep_sea_treasure", "minecart", "resource_gathering", "fruit_tree"]
 )
 def test_each_builtin_declares_the_protocol(name):
     env = envs.make(name)

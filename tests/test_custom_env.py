@@ -244,3 +244,50 @@ def test_an_environments_own_arguments_and_time_limit_on_the_command_line(tmp_pa
     # bad value is the environment's own one-line refusal
     assert built_in.returncode == 2 and "map" in built_in.stderr and "bogus" in built_in.stderr
     assert not any((tmp_path / d).exists() for d in "abc")
+
+
+@pytest.mark.parametrize(
+    "mistake, message",
+    [
+        ("phi", "Walk.step's phi has shape (1,): allowed shape (2,), its (num_features,)"),
+        ("obs_changes", "Walk.step's obs has shape (2,): allowed shape (4,), its obs_shape"),
+        ("obs_shape", "Walk.reset's obs has shape (4,): allowed shape (3,), its obs_shape"),
+        ("state", "Walk.step's state differs from reset's in structure, shape or dtype"),
+        ("gym", "Walk.step returned a tuple of 5 (gym's (obs, reward, terminated, truncated"),
+        ("class", "gave a NotADataclass, which is not a dataclass"),
+        ("raises", "the factory raised RuntimeError: the map file is missing"),
+    ],
+)
+def test_an_environments_mistake_is_one_line_naming_it(mistake, message):
+    from sfagents import envs
+
+    with pytest.raises(envs.EnvError) as raised:
+        envs.make("env_mistakes:make", {"mistake": mistake})
+    text = str(raised.value)
+    assert text.startswith("env.name='env_mistakes:make': ") and message in text
+    assert "\n" not in text
+    envs.make("env_mistakes:make")  # the same environment without the mistake builds
+
+
+def test_an_environments_mistake_on_the_command_line_is_exit_2(tmp_path):
+    from launcher import launch_forked
+
+    env = environment()
+    env["PYTHONPATH"] = os.pathsep.join([os.path.join(ROOT, "tests"), env["PYTHONPATH"]])
+    (result,) = launch_forked(
+        [
+            (
+                [
+                    "--config=dqn_w3:quick",
+                    "--config.env.name=env_mistakes:make",
+                    "--config.env.kwargs.mistake=phi",
+                    f"--workdir={tmp_path / 'run'}",
+                ],
+                ROOT,
+            )
+        ],
+        env=env,
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip().startswith("error: config.env.name='env_mistakes:make': Walk.step")
+    assert len(result.stderr.strip().splitlines()) == 1

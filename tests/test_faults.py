@@ -280,10 +280,8 @@ def _signalled(tmp_path, workdir, signum, when) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize(
-    "signum, when",
-    [(signal.SIGINT, "start-up"), (signal.SIGTERM, "start-up"), (signal.SIGINT, "build"),
-     (signal.SIGTERM, "build")],
-)  # fmt: skip
+    "signum, when", [(signal.SIGTERM, "start-up"), (signal.SIGINT, "build")]
+)  # each signal once, each phase once: both take the same paths in either phase
 def test_a_signal_stops_a_library_build_in_one_line_and_it_resumes(
     tmp_path, uninterrupted, signum, when
 ):

@@ -444,3 +444,16 @@ def test_agents_refuse_a_library_of_other_features_or_another_seed_count(tmp_pat
     o = omega_config.get_config(f"library={libraries['ok']}")
     with pytest.raises(LibraryError, match="config.omega.library=.*the SFs of phi \\(it has"):
         build(o)
+
+
+def test_gpi_eval_writes_the_task_vectors_as_given(tmp_path):
+    """results.json holds the tasks as the user wrote them, not their float32 roundings
+    (0.2 is 0.20000000298023224 in float32)."""
+    from sfagents import gpi_eval
+
+    root = str(tmp_path / "lib")
+    library.save(root, tiny_library(Scavenger(episode_length=5)))
+    results = gpi_eval.evaluate_tasks({"A": root}, [(0.2, 0.8)], 1, 0, str(tmp_path / "eval"))
+    assert results["tasks"] == [[0.2, 0.8]]
+    with open(tmp_path / "eval" / "results.json") as f:
+        assert json.load(f)["tasks"] == [[0.2, 0.8]]

@@ -3,10 +3,10 @@
   python -m launch.main --config=build_library:env=deep_sea_treasure,method=sfols \
       --workdir=runs/build_dst_sfols
 
-env: four_room, deep_sea_treasure, minecart, resource_gathering or scavenger; method: sfols,
-gpi_ls, random or extremes; learner: auto (tabular SFs where the environment is tabular,
-Four-Room and Deep Sea Treasure, else SF networks), network, tabular or usfa (one
-w-conditioned network per seed, GPI-LS's learner);
+env: four_room, deep_sea_treasure, minecart, resource_gathering, fruit_tree or scavenger;
+method: sfols, gpi_ls, random or extremes; learner: auto (tabular SFs where the environment
+is tabular: Four-Room, Deep Sea Treasure, Fruit Tree; else SF networks), network, tabular
+or usfa (one w-conditioned network per seed, GPI-LS's learner);
 weights=FILE: the evaluation weights, a JSON list of task vectors (default: the lattice).
 Every iteration trains one new SF policy per seed for the w its method asks (train.* is
 that policy's budget) and scores GPI over the library so far: EUM over the evaluation
@@ -56,6 +56,14 @@ SETTINGS = {
         gamma=0.99, ref_point=(-1.0, -1.0, -1.0),
         test_tasks=mo_env.SETTINGS["resource_gathering"]["tasks"], episodes=1000,
         max_policies=8, value_episodes=20, exact_ccs=False,
+    ),
+    # morl-baselines' gamma 0.99; every return >= 0 (the origin as reference point); OLS's
+    # corner enumeration cannot reach the 64-point CCS in 6-D (exact_ccs off; every fruit
+    # is on the CCS: env.pareto_front); the tabular learner 12 policies of 2,000 episodes
+    "fruit_tree": dict(
+        gamma=0.99, ref_point=(0.0,) * 6, test_tasks=mo_env.SETTINGS["fruit_tree"]["tasks"],
+        episodes=2000, max_policies=12, value_episodes=1, exact_ccs=False, eval_divisions=4,
+        tabular_episodes=2000, tabular_policies=12,
     ),
 }  # fmt: skip
 # Scavenger under Fig. 6's protocol: the 19 test tasks, undiscounted 50-step returns, each

@@ -9,11 +9,12 @@ optima where the environment is tabular (the setting of Alegre et al. 2022: gamm
   python -m launch.main --config=mo_env:env=four_room,agent=dqn \
       --workdir=runs/four_room_dqn
 
-env: four_room, deep_sea_treasure, minecart or resource_gathering. Training scores GPI
-(agent sf; agent usfa, one universal SF network of the same tasks, docs/usfa.md) or the
-greedy policy (agent dqn) on env.w. agent=gpi is a `gpi_eval` job over `library=PATH`
-(default runs/<env>_sf/library) on the environment's test tasks, returns discounted by
-gamma; one episode per task and seed where the environment and GPI are deterministic."""
+env: four_room, deep_sea_treasure, minecart, resource_gathering or fruit_tree. Training
+scores GPI (agent sf; agent usfa, one universal SF network of the same tasks,
+docs/usfa.md) or the greedy policy (agent dqn) on env.w. agent=gpi is a `gpi_eval` job
+over `library=PATH` (default runs/<env>_sf/library) on the environment's test tasks,
+returns discounted by gamma; one episode per task and seed where the environment and GPI
+are deterministic."""
 
 import ml_collections
 import numpy as np
@@ -65,17 +66,25 @@ SETTINGS = {
         episode_length=100, w=(0.4, 0.3, 0.3), episodes=4_000,
         tasks=dirichlet(3, 30) + one_hot(3), test_episodes=20,
     ),
+    # six nutrients (depth 6; env.kwargs.depth 5 or 7): 30 Dirichlet draws and the one-hot
+    # tasks; its time limit the tree's own (0: the depth), so another depth reaches leaves
+    "fruit_tree": dict(
+        episode_length=0, w=(round(1 / 6, 4),) * 6, episodes=4_000,
+        tasks=dirichlet(6, 30) + one_hot(6), test_episodes=1,
+    ),
 }  # fmt: skip
 AGENTS = ("sf", "usfa", "dqn", "gpi")
 # A box holding every feature of every step (constrained GPI's least values): Four-Room's
 # are 0 or 1; Deep Sea Treasure's a treasure (at most 124 on any of its maps) and -1;
 # Minecart's ore brought home (at most the capacity, 1.5) and a fuel cost above -1;
-# Resource Gathering's a death (-1) or a resource brought home (1).
+# Resource Gathering's a death (-1) or a resource brought home (1); Fruit Tree's
+# nutrients (MO-Gymnasium's reward space, [0, 10]).
 PHI_BOUNDS = {
     "four_room": (0.0, 1.0),
     "deep_sea_treasure": (-1.0, 124.0),
     "minecart": (-1.0, 1.5),
     "resource_gathering": (-1.0, 1.0),
+    "fruit_tree": (0.0, 10.0),
 }
 
 

@@ -14,14 +14,16 @@ import re
 from collections.abc import Callable
 
 from sfagents.envs import (
+    checks,
     deep_sea_treasure,
     four_room,
+    fruit_tree,
     host,
     minecart,
     resource_gathering,
     scavenger,
 )
-from sfagents.envs.base import Environment, EnvParams, TimeStep, check_w, task_params
+from sfagents.envs.base import Environment, EnvParams, TimeStep, check_w, is_host, task_params
 
 __all__ = [
     "BUILTIN",
@@ -41,6 +43,7 @@ BUILTIN: dict[str, Callable[..., Environment]] = {
     "deep_sea_treasure": deep_sea_treasure.DeepSeaTreasure,
     "minecart": minecart.Minecart,
     "resource_gathering": resource_gathering.ResourceGathering,
+    "fruit_tree": fruit_tree.FruitTree,
 }
 
 
@@ -99,6 +102,11 @@ def make(name: str, kwargs: dict | None = None, field: str = "env") -> Environme
         if anchored != message:
             raise EnvError(anchored) from None
         raise EnvError(f"{field}.kwargs for {name!r}: {message}") from None
+    except Exception as error:  # noqa: BLE001 - the user's factory: any failure in one line
+        text = " ".join(str(error).split())[:200]
+        raise EnvError(
+            f"{field}.name={name!r}: the factory raised {type(error).__name__}: {text}"
+        ) from None
     missing = [
         a
         for a in ("episode_length", "num_actions", "num_features", "obs_shape", "reset", "step")
@@ -109,4 +117,9 @@ def make(name: str, kwargs: dict | None = None, field: str = "env") -> Environme
             f"{field}.name={name!r} gave a {type(env).__name__}, which lacks {missing} of the "
             "environment protocol (sfagents.envs.base.Environment)"
         )
+    if not is_host(env):  # a bridged environment steps on the host: nothing to trace
+        try:
+            checks.check(env, f"{field}.name={name!r}")
+        except checks.ProtocolError as error:
+            raise EnvError(str(error)) from None
     return env

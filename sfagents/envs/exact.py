@@ -6,8 +6,7 @@ leading axis [S], every episode clock at 0) and the states `reset` draws uniform
 (`start_states()`, the same with [n]), numbers any state (`state_index(state) -> int32
 []`), and its `step` is deterministic (`step_uses_key` False). `tabulate` reads the
 transition table off the environment's own `step`, so the solver and the environment
-cannot disagree about the rules. Four-Room and Deep Sea
-Treasure are tabular.
+cannot disagree about the rules. Four-Room, Deep Sea Treasure and Fruit Tree are tabular.
 
 The time limit makes the optimal policy depend on the steps left, h. With V_0 = 0 and
 psi_0 = 0,
