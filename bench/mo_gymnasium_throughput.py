@@ -1,6 +1,6 @@
 """The JAX ports of MO-Gymnasium's environments against MO-Gymnasium, steps per second.
 
-  python -m bench.mo_gymnasium_throughput            # --envs=four_room,deep_sea_treasure,minecart
+  python -m bench.mo_gymnasium_throughput   # --envs=four_room,deep_sea_treasure,minecart,...
 
 Per environment, in one run: the port under a uniform random policy at B = 1, 64 and 1024
 vmapped environments (`bench.env_throughput.time_jax`: one jitted `lax.scan` of
@@ -38,6 +38,8 @@ IDS = {
     "four_room": "four-room-v0",
     "deep_sea_treasure": "deep-sea-treasure-v0",
     "minecart": "minecart-v0",
+    "resource_gathering": "resource-gathering-v0",
+    "fruit_tree": "fruit-tree-v0",
 }
 GOALS = {"four_room": 1000, "deep_sea_treasure": 1000, "minecart": 200}  # at B = 1024
 
@@ -107,7 +109,9 @@ def main(argv):
             f"{vector / loop:.2f}x | |"
         )
         for workers, batch in itertools.product(map(int, _WORKERS.value), map(int, _BRIDGE.value)):
-            bridged = envs.make(host.PREFIX + IDS[name], {"workers": workers})
+            # the port's time limit (Fruit Tree's registration has none, the bridge needs one)
+            limit = {"episode_length": env.episode_length}
+            bridged = envs.make(host.PREFIX + IDS[name], {"workers": workers, **limit})
             length = env.episode_length
             steps = max(1, _LOOP_STEPS.value // batch // length) * length
             rate = statistics.median(time_jax(batch, steps, repeats, bridged, params, seed=0)[0])
@@ -124,7 +128,7 @@ def main(argv):
             rate = statistics.median(rates)
             print(f"  B={batch}: {_fmt(rate)}/s (compile + first call {warmup:.1f} s)", flush=True)
             goal = ""
-            if batch == 1024:
+            if batch == 1024 and name in GOALS:  # the goals of issue 22's three
                 ok = rate >= GOALS[name] * loop
                 goal = f">= {GOALS[name]}x: {'met' if ok else 'MISSED'}"
             lines.append(
