@@ -20,7 +20,7 @@ TOOLS := .venv-tools
 lock:
 	test -x $(TOOLS)/bin/pip-compile || ($(PYTHON) -m venv $(TOOLS) && \
 		$(TOOLS)/bin/python -m pip install --quiet pip-tools==7.7.0)
-	$(TOOLS)/bin/pip-compile --quiet $(UPGRADE) --extra dev --extra tensorboard --generate-hashes --strip-extras \
+	$(TOOLS)/bin/pip-compile --quiet $(UPGRADE) --extra dev --extra tensorboard --extra gymnax --generate-hashes --strip-extras \
 		--allow-unsafe --no-emit-index-url --no-emit-find-links \
 		--output-file requirements.lock pyproject.toml
 

@@ -291,3 +291,47 @@ def test_an_environments_mistake_on_the_command_line_is_exit_2(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip().startswith("error: config.env.name='env_mistakes:make': Walk.step")
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_real_gymnax_environment_steps_as_gymnax_and_trains(tmp_path):
+    """gymnax's CartPole-v1 (the `gymnax` extra) through the adapter: the same observations
+    and episode ends as gymnax's own step given the same keys, and a training run."""
+    gymnax = pytest.importorskip("gymnax")
+    from launcher import launch
+
+    from sfagents import envs
+
+    env = envs.make("gymnax_cartpole:make")
+    inner, inner_params = gymnax.make("CartPole-v1")
+    params = env.default_params()
+    key = jax.random.key(3)
+    obs, state = env.reset(key, params)
+    ref_obs, ref_state = inner.reset_env(key, inner_params)
+    np.testing.assert_array_equal(obs, ref_obs)
+    for t in range(40):
+        key, k_step = jax.random.split(key)
+        action = jnp.int32(t % 2)
+        obs, state, out = env.step(k_step, state, action, params)
+        ref_obs, ref_state, reward, done, _ = inner.step_env(
+            k_step, ref_state, action, inner_params
+        )
+        np.testing.assert_array_equal(obs, ref_obs)
+        assert bool(out.terminated) == bool(done) and not bool(out.truncated)
+        assert float(out.phi[0]) == 1.0 and float(out.phi[1]) == abs(float(ref_state.x))
+        if done:
+            break
+    assert done, "alternating pushes end an episode well within 40 steps"
+
+    run = tmp_path / "run"
+    environ = environment()
+    environ["PYTHONPATH"] = os.pathsep.join([os.path.join(ROOT, "tests"), environ["PYTHONPATH"]])
+    done = launch(
+        "--config=dqn_w3:quick", "--config.env.name=gymnax_cartpole:make",
+        "--config.env.w=(1.0,0.0)", "--config.num_seeds=1", "--config.train.num_episodes=20",
+        "--config.train.eval_every_episodes=10", "--config.train.final_eval_episodes=2",
+        f"--workdir={run}", "--progress=false", env=environ,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads((run / "results.json").read_text())
+    assert results["transitions"] == 20 * 500  # episodes of the adapter's time limit
+    assert np.isfinite(results["final_eval"]["mean"])
