@@ -9,6 +9,7 @@ each shape, treasure and goal by a shortest path, and run into the time limit.
 """
 
 import collections
+import functools
 import os
 
 import jax
@@ -50,8 +51,9 @@ def step_keys(n: int) -> jax.Array:
     return jax.random.split(jax.random.key(0), n)
 
 
-def play_port(env, actions) -> dict:
-    """The port's trace of `actions`, in one jitted scan (fields of `play_reference`)."""
+def play_port(env, actions, compiler_options=None) -> dict:
+    """The port's trace of `actions`, in one jitted scan (fields of `play_reference`),
+    compiled with `compiler_options` (None: the suite's build, conftest.py)."""
     params = env.default_params()
     key = jax.random.key(1)  # resets (all deterministic here)
 
@@ -64,7 +66,7 @@ def play_port(env, actions) -> dict:
         next_obs = jnp.where(done, fresh_obs, obs)
         return state, (next_obs, obs, ts.phi, ts.terminated, ts.truncated)
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=compiler_options)
     def run(actions):
         obs, state = env.reset(key, params)
         inputs = (actions, step_keys(len(actions)))
@@ -297,8 +299,14 @@ def minecart_controller(rng, epsilon: float, laps: int = 60):
     return actions
 
 
-@pytest.mark.parametrize("incremental", [True, False])
-def test_minecart_equals_mo_gymnasium_given_the_same_draws(incremental):
+# XLA's default build (LLVM -O3, the fusion emitters), which conftest.py's -O0 replaces.
+# The controller's laps, the slide and the random actions below agree in it too; where
+# they cannot is in docs/environments.md (a cart pinned in a corner, its speed 1e-17).
+DEFAULT_BUILD = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_emitters": True}
+
+
+@pytest.mark.parametrize("incremental, build", [(True, None), (False, None), (True, DEFAULT_BUILD)])
+def test_minecart_equals_mo_gymnasium_given_the_same_draws(incremental, build):
     rng = np.random.default_rng(3)
     actions = minecart_controller(rng, epsilon=0.1)
     actions += [minecart.RIGHT] + [minecart.ACCELERATE] * 3 + [minecart.NONE] * 60  # a slide
@@ -313,7 +321,7 @@ def test_minecart_equals_mo_gymnasium_given_the_same_draws(incremental):
         kwargs = {"precision": "float64", "incremental_frame_skip": incremental}
         env = envs.make("minecart", kwargs)
         z = np.asarray(jax.vmap(env.draws)(step_keys(len(actions))))
-        ours = play_port(env, actions)
+        ours = play_port(env, actions, build)
     assert z.dtype == np.float64
     reference = minecart_reference(actions, z, incremental_frame_skip=incremental)
     message = first_mismatch(ours, reference, MINECART_ATOL)
