@@ -128,9 +128,10 @@ def initialize(cluster: Cluster, timeout: float) -> Watchdog:
     except Exception as error:  # noqa: BLE001 - JAX raises what its C++ client threw
         text = " ".join(str(error).split())[:200]
         lost(
-            f"process {cluster.process_id}: the {cluster.num_processes} processes did not "
-            f"all join within --peer_timeout={timeout:g} s ({type(error).__name__}: {text}); "
-            "start the same command on every process, each with its own --process_id"
+            f"process {cluster.process_id}: joining the {cluster.num_processes} processes "
+            f"failed ({type(error).__name__}: {text}); a peer that has not joined within "
+            f"--peer_timeout={timeout:g} s ends it: start the same command on every "
+            "process, each with its own --process_id"
         )
     client = jax_private.distributed_client()
     watchdog = Watchdog(client, jax.process_index(), jax.process_count(), timeout)

@@ -181,7 +181,7 @@ def test_a_peer_that_never_joins_and_a_coordinator_without_a_port(tmp_path):
         *common, "--peer_timeout=2", f"--coordinator_address=localhost:{port}",
         f"--workdir={tmp_path / 'a'}", module="launch.sweep",
     )  # fmt: skip
-    assert alone.returncode == 3 and "did not all join within --peer_timeout=2" in one_line(alone)
+    assert alone.returncode == 3 and "not joined within --peer_timeout=2 s" in one_line(alone)
     assert time.time() - start < 60
     (bad,) = launch_forked(
         [([*common, "--coordinator_address=nohost", f"--workdir={tmp_path / 'b'}"], ROOT)],

@@ -3,7 +3,9 @@ evaluated abstractly (`jax.eval_shape`: shapes and dtypes, no computation) again
 the environment declares, so that a mistake is one line naming the entry point, the field
 and what was expected, not a traceback from deep inside training.
 
-Checked: the environment is a dataclass (it is a static argument of every jitted
+Nothing runs: the checks trace (no array is made and no JAX backend starts, so a
+multi-process run can still join its cluster afterwards). Checked: the environment is a
+dataclass (it is a static argument of every jitted
 program, so it must be hashable and compare by value); `reset(key, params)` returns
 (obs, state) with obs of `obs_shape`; `step(key, state, action, params)` returns
 (obs, state, TimeStep) (not gym's 5-tuple) with obs of the same shape, a state of the
@@ -41,19 +43,22 @@ def check(env, where: str) -> None:
     except TypeError:
         _fail(where, f"gave a {name} that is not hashable: make the dataclass frozen=True")
     obs_shape = tuple(env.obs_shape)
-    key = jax.random.key(0)
-    params = env.default_params()
-    reset = _abstract(where, f"{name}.reset(key, params)", lambda: env.reset(key, params))
-    if not (isinstance(reset, tuple) and len(reset) == 2):
-        _fail(where, f"{name}.reset(key, params) returned {_kind(reset)}: allowed (obs, state)")
-    obs, state = reset
+
+    def reset():  # traced, never run: no array is made, no backend starts
+        return env.reset(jax.random.key(0), env.default_params())
+
+    out = _abstract(where, f"{name}.reset(key, params)", reset)
+    if not (isinstance(out, tuple) and len(out) == 2):
+        _fail(where, f"{name}.reset(key, params) returned {_kind(out)}: allowed (obs, state)")
+    obs, state = out
     _shape(where, f"{name}.reset's obs", obs, obs_shape, "obs_shape")
-    action = jnp.zeros((), jnp.int32)
-    out = _abstract(
-        where,
-        f"{name}.step(key, state, action, params)",
-        lambda: env.step(key, jax.tree.map(_zeros, state), action, params),
-    )
+
+    def step():
+        key, params = jax.random.key(0), env.default_params()
+        _, first = env.reset(key, params)
+        return env.step(key, first, jnp.zeros((), jnp.int32), params)
+
+    out = _abstract(where, f"{name}.step(key, state, action, params)", step)
     if not (isinstance(out, tuple) and len(out) == 3):
         gym = " (gym's (obs, reward, terminated, truncated, info)?)" if _len(out) == 5 else ""
         _fail(
@@ -81,10 +86,6 @@ def check(env, where: str) -> None:
     _shape(where, f"{name}.step's phi", step.phi, (env.num_features,), "(num_features,)")
     for field in ("reward", "terminated", "truncated"):
         _shape(where, f"{name}.step's {field}", getattr(step, field), (), "a scalar, shape ()")
-
-
-def _zeros(x):
-    return jnp.zeros(x.shape, x.dtype)
 
 
 def _abstract(where: str, call: str, fn):
