@@ -118,6 +118,13 @@ def environment(c) -> tuple[Environment, tuple[float, ...]]:
     return env, tuple(float(x) for x in w)
 
 
+def _own_episode_length(c, env: Environment) -> int:
+    """The time limit the environment's factory gives (`env` has the config's)."""
+    if not get_int(c, "env.episode_length", 0):
+        return env.episode_length
+    return envs.make(c.env.name, _kwargs(c), field="config.env").episode_length
+
+
 def validate(c: ml_collections.ConfigDict) -> Settings:
     """Checks every field of `c` (the agent's own section by the agent's module) and returns
     the frozen `Settings`."""
@@ -128,8 +135,10 @@ def validate(c: ml_collections.ConfigDict) -> Settings:
     num_devices = get_int(c, "num_devices", 0)
     env, w = environment(c)
     episode_length = env.episode_length
-    eval_length = get_int(c, "train.eval_episode_length", 0)  # 0: the run's time limit
-    eval_env = env.with_episode_length(eval_length or episode_length)
+    # 0: the environment's own time limit (Scavenger's 50, protocol section 3, also where
+    # the runs train on shorter episodes, as sf_library's 40)
+    eval_length = get_int(c, "train.eval_episode_length", 0) or _own_episode_length(c, env)
+    eval_env = env.with_episode_length(eval_length)
     torso = c.network.torso
     check("network.torso", torso, torso in networks.TORSOS, f"one of {list(networks.TORSOS)}")
     hidden = tuple(c.network.hidden)

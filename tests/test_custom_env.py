@@ -335,3 +335,24 @@ def test_a_real_gymnax_environment_steps_as_gymnax_and_trains(tmp_path):
     results = json.loads((run / "results.json").read_text())
     assert results["transitions"] == 20 * 500  # episodes of the adapter's time limit
     assert np.isfinite(results["final_eval"]["mean"])
+
+
+def test_the_time_limits_are_the_environments_own_unless_the_config_sets_them():
+    """0 (the default) takes the environment's own limit: Scavenger's 50 for training and
+    for evaluation (protocol section 3), also where a config trains on shorter episodes
+    (sf_library's 40); another environment's own (Deep Sea Treasure's 100)."""
+    import ml_collections
+
+    from sfagents import config as config_lib
+    from sfagents.configs import base, sf_library
+
+    plain = config_lib.validate(base.get_config())
+    assert (plain.env.episode_length, plain.eval_env.episode_length) == (50, 50)
+    short = config_lib.validate(sf_library.get_config())
+    assert (short.env.episode_length, short.eval_env.episode_length) == (40, 50)
+    c = base.get_config()
+    c.env.name, c.env.kwargs, c.env.w = "deep_sea_treasure", ml_collections.ConfigDict(), ()
+    other = config_lib.validate(c)
+    assert (other.env.episode_length, other.eval_env.episode_length) == (100, 100)
+    c.train.eval_episode_length = 30
+    assert config_lib.validate(c).eval_env.episode_length == 30

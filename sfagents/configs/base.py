@@ -207,7 +207,7 @@ def get_config() -> ml_collections.ConfigDict:
     c.train.num_episodes = 20_000  # training episodes per seed (over all its envs)
     c.train.eval_every_episodes = 200  # training episodes between evaluation points
     c.train.eval_episodes = 10  # greedy evaluation episodes per point and seed
-    c.train.eval_episode_length = 0  # steps of an evaluation episode; 0: env.episode_length's
+    c.train.eval_episode_length = 0  # steps of an evaluation episode; 0: the environment's own
     # Greedy episodes per seed scored once at the end; 0: none (results.json's final_eval is
     # null), for runs whose final score nothing reads (a library's training run).
     c.train.final_eval_episodes = 1000
