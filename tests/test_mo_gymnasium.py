@@ -51,11 +51,13 @@ def step_keys(n: int) -> jax.Array:
     return jax.random.split(jax.random.key(0), n)
 
 
-def play_port(env, actions, compiler_options=None) -> dict:
-    """The port's trace of `actions`, in one jitted scan (fields of `play_reference`),
-    compiled with `compiler_options` (None: the suite's build, conftest.py)."""
+def play_port(env, actions, compiler_options=None, keys=None) -> dict:
+    """The port's trace of `actions`, in one jitted scan (fields of `play_reference`), step
+    t with keys[t] (default `step_keys`), compiled with `compiler_options` (None: the
+    suite's build, conftest.py). Resets use one fixed key: every port's is deterministic."""
     params = env.default_params()
-    key = jax.random.key(1)  # resets (all deterministic here)
+    key = jax.random.key(1)
+    keys = step_keys(len(actions)) if keys is None else keys
 
     def body(state, inputs):
         action, step_key = inputs
@@ -67,10 +69,10 @@ def play_port(env, actions, compiler_options=None) -> dict:
         return state, (next_obs, obs, ts.phi, ts.terminated, ts.truncated)
 
     @functools.partial(jax.jit, compiler_options=compiler_options)
-    def run(actions):
+    def run(actions, keys):
         obs, state = env.reset(key, params)
-        inputs = (actions, step_keys(len(actions)))
-        _, (obs_t, step_obs, phi, terminated, truncated) = jax.lax.scan(body, state, inputs)
+        _, trace = jax.lax.scan(body, state, (actions, keys))
+        obs_t, step_obs, phi, terminated, truncated = trace
         return dict(
             obs=jnp.concatenate([obs[None], obs_t]),
             step_obs=step_obs,
@@ -79,7 +81,7 @@ def play_port(env, actions, compiler_options=None) -> dict:
             truncated=truncated,
         )
 
-    return jax.tree.map(np.asarray, run(jnp.asarray(actions, jnp.int32)))
+    return jax.tree.map(np.asarray, run(jnp.asarray(actions, jnp.int32), keys))
 
 
 def first_mismatch(ours: dict, reference: dict, atol: dict | None = None) -> str | None:

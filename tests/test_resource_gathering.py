@@ -20,6 +20,8 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 mo_gymnasium = pytest.importorskip("mo_gymnasium")
 pytestmark = pytest.mark.filterwarnings("ignore:.*precision lowered:UserWarning")
 
+import test_mo_gymnasium  # noqa: E402
+
 from sfagents import envs  # noqa: E402
 from sfagents.envs import resource_gathering as rg  # noqa: E402
 
@@ -109,33 +111,8 @@ def step_keys(n: int) -> jax.Array:
 
 
 def play_port(env, actions, keys) -> dict:
-    """The port's trace of `actions` (fields of `play_reference`), step t with keys[t],
-    resetting where an episode ends, in one jitted scan."""
-    params = env.default_params()
-
-    def body(state, inputs):
-        action, key = inputs
-        obs, state, ts = env.step(key, state, action, params)
-        fresh_obs, fresh = env.reset(key, params)
-        done = ts.terminated | ts.truncated
-        state = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, state)
-        return state, (jnp.where(done, fresh_obs, obs), obs, ts.phi, ts.terminated, ts.truncated)
-
-    @jax.jit
-    def run(actions, keys):
-        obs, state = env.reset(keys[0], params)
-        _, (obs_t, step_obs, phi, terminated, truncated) = jax.lax.scan(
-            body, state, (actions, keys)
-        )
-        return dict(
-            obs=jnp.concatenate([obs[None], obs_t]),
-            step_obs=step_obs,
-            phi=phi,
-            terminated=terminated,
-            truncated=truncated,
-        )
-
-    return jax.tree.map(np.asarray, run(jnp.asarray(actions, jnp.int32), keys))
+    """The port's trace of `actions` (fields of `play_reference`), step t with keys[t]."""
+    return test_mo_gymnasium.play_port(env, actions, keys=keys)
 
 
 def first_mismatch(ours: dict, reference: dict) -> str | None:
