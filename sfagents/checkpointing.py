@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import os
 import re
-import traceback
 
 import jax
 import numpy as np
@@ -112,29 +111,6 @@ def _os_error(error: Exception, directory: str) -> Exception:
         return error
     code = int(found.group(1))
     return OSError(code, os.strerror(code), directory)
-
-
-# What orbax's and TensorStore's own errors carry: a file of orbax, TensorStore's kvstore
-_ORBAX_MARKS = (f"{os.sep}orbax{os.sep}", "OCDBT", "TensorStore", "tensorstore")
-
-
-class _OrbaxThreadErrors(logging.Filter):
-    """Drops the errors orbax's writer threads log, and asyncio's "... exception was never
-    retrieved" for orbax's and TensorStore's tasks and futures (`_ORBAX_MARKS`), before
-    the same error reaches `save`, which raises it once."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        if record.levelno < logging.ERROR:
-            return True
-        error = record.exc_info[1] if record.exc_info else None
-        tb = record.exc_info[2] if record.exc_info else None
-        frames = [f.filename for f in traceback.extract_tb(tb)] if tb is not None else []
-        texts = (record.pathname, record.getMessage(), str(error or ""), *frames)
-        return not any(mark in x for x in texts for mark in _ORBAX_MARKS)
-
-
-logging.getLogger("absl").addFilter(_OrbaxThreadErrors())
-logging.getLogger("asyncio").addFilter(_OrbaxThreadErrors())
 
 
 class Checkpointer:

@@ -33,7 +33,7 @@ from absl import app, flags, logging
 from ml_collections import config_flags
 
 from sfagents import configs, runtime
-from sfagents.launch import stop_at_start
+from sfagents.launch import quiet, stop_at_start
 from sfagents.launch.jobs import JOBS, Job, fail
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "Experiment config file[:arg].")
@@ -45,35 +45,7 @@ flags.DEFINE_integer(
 _PROGRESS = flags.DEFINE_bool("progress", True, "Show a progress bar.")
 
 
-def _orbax_aftermath(error: BaseException | None, obj=None) -> bool:
-    """Whether an error reported outside the job is the aftermath of a failed checkpoint
-    read or write that the job itself reports in one line: TensorStore's threads calling
-    back into an asyncio loop orbax has closed ("Event loop is closed"), and orbax's
-    coroutines that never ran to the end."""
-    if isinstance(error, RuntimeError) and str(error) == "Event loop is closed":
-        return True
-    code = getattr(obj, "cr_code", None)
-    return code is not None and f"{os.sep}orbax{os.sep}" in code.co_filename
-
-
-def _quiet_excepthook(hook):
-    def excepthook(kind, error, tb):
-        if not _orbax_aftermath(error):
-            hook(kind, error, tb)
-
-    return excepthook
-
-
-def _quiet_unraisablehook(hook):
-    def unraisablehook(unraisable):
-        if not _orbax_aftermath(unraisable.exc_value, unraisable.object):
-            hook(unraisable)
-
-    return unraisablehook
-
-
-sys.excepthook = _quiet_excepthook(sys.excepthook)
-sys.unraisablehook = _quiet_unraisablehook(sys.unraisablehook)
+quiet.install()  # orbax's leftovers beside a failed checkpoint's one line
 
 
 def parse_flags(argv: list[str]) -> list[str]:
@@ -81,13 +53,13 @@ def parse_flags(argv: list[str]) -> list[str]:
     argv, env_flags = _env_flags(argv)
     # config_flags reads its overrides from sys.argv itself
     sys.argv[:] = [a for a in sys.argv if a not in env_flags]
-    env_flags += [f"{_LIMITS_GIVEN}{a}" for a in argv if a.startswith(_LIMITS)]
+    given = {limit for limit in _LIMITS if any(a.startswith(limit) for a in argv)}
     try:
         rest = flags.FLAGS(_config_by_name(argv))
         if _CONFIG.value is None:
             fail("--config is required: an experiment file, e.g. --config=dqn_w3:quick")
         _CONFIG.value.to_dict()  # loads the file and applies --config.* overrides
-        _apply_env_flags(_CONFIG.value, env_flags)
+        _apply_env_flags(_CONFIG.value, env_flags, given)
     except SystemExit:
         raise
     except (KeyError, AttributeError) as error:  # an override of a field that does not exist
@@ -102,7 +74,6 @@ def parse_flags(argv: list[str]) -> list[str]:
 
 _ENV_NAME, _ENV_KWARG = "--config.env.name=", "--config.env.kwargs."
 _LIMITS = ("--config.env.episode_length", "--config.train.eval_episode_length")
-_LIMITS_GIVEN = "given:"  # marks a time limit set on the command line
 
 
 def _env_flags(argv: list[str]) -> tuple[list[str], list[str]]:
@@ -116,9 +87,9 @@ def _env_flags(argv: list[str]) -> tuple[list[str], list[str]]:
     return rest, env
 
 
-def _apply_env_flags(config, env_flags: list[str]) -> None:
+def _apply_env_flags(config, env_flags: list[str], given: set) -> None:
     """A new `env.name` starts `env.kwargs` empty and the time limits at 0 (the environment's
-    own arguments and time limit; a limit given on the command line stays); each
+    own arguments and time limit; a limit in `given`, set on the command line, stays); each
     `--config.env.kwargs.<name>=value` then sets one of its factory's keyword arguments
     (a Python literal, else the text), refused in one line if the factory has no such
     argument."""
@@ -129,37 +100,36 @@ def _apply_env_flags(config, env_flags: list[str]) -> None:
 
     from sfagents import envs
 
-    given = [a.removeprefix(_LIMITS_GIVEN) for a in env_flags if a.startswith(_LIMITS_GIVEN)]
     for arg in env_flags:
         if arg.startswith(_ENV_NAME):  # another environment: its own arguments and limits
             config.env.name = arg.removeprefix(_ENV_NAME)
             with config.unlocked():
                 config.env.kwargs = ml_collections.ConfigDict()
-            if not any(a.startswith(_LIMITS[0]) for a in given):
+            if _LIMITS[0] not in given:
                 config.env.episode_length = 0
-            if not any(a.startswith(_LIMITS[1]) for a in given):
+            if _LIMITS[1] not in given:
                 config.train.eval_episode_length = 0
-    for arg in env_flags:
-        if not arg.startswith(_ENV_KWARG):
-            continue
+    kwargs = [a for a in env_flags if a.startswith(_ENV_KWARG)]
+    if not kwargs:
+        return
+    try:
+        factory = envs.resolve(config.env.name, "config.env.name")
+    except ValueError as error:
+        fail(str(error))
+    try:
+        parameters = inspect.signature(factory).parameters
+    except (TypeError, ValueError):  # no signature to read: the factory decides
+        parameters = None
+    if parameters is not None and any(p.kind is p.VAR_KEYWORD for p in parameters.values()):
+        parameters = None  # **kwargs: the factory decides
+    names = [n for n, p in (parameters or {}).items() if p.kind is not p.VAR_POSITIONAL]
+    for arg in kwargs:
         key, text = arg.removeprefix(_ENV_KWARG).split("=", 1)
-        try:
-            factory = envs.resolve(config.env.name, "config.env.name")
-        except ValueError as error:
-            fail(str(error))
-        try:
-            parameters = inspect.signature(factory).parameters
-        except (TypeError, ValueError):  # no signature to read: the factory decides
-            parameters = None
-        if parameters is not None and not any(
-            p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()
-        ):
-            names = [n for n, p in parameters.items() if p.kind is not p.VAR_POSITIONAL]
-            if key not in names:
-                fail(
-                    f"{arg}: {key!r} is not an argument of env.name={config.env.name!r}: "
-                    f"allowed {', '.join(names) or 'none'}"
-                )
+        if parameters is not None and key not in names:
+            fail(
+                f"{arg}: {key!r} is not an argument of env.name={config.env.name!r}: "
+                f"allowed {', '.join(names) or 'none'}"
+            )
         try:
             value = ast.literal_eval(text)
         except (ValueError, SyntaxError):
